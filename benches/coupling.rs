@@ -7,7 +7,9 @@
 //! (the machine is shared: read the ratio, not lone timings).
 //!
 //! Environment: `LBDEM_BENCH_REPS=5`, `LBDEM_BENCH_STEPS=20`, `LBDEM_BENCH_THREADS=2`,
-//! `LBDEM_BENCH_DEPTH` (sub-cell sampling depth; the default of `CouplerParams`).
+//! `LBDEM_BENCH_DEPTH` (sub-cell sampling depth; the default of `CouplerParams`);
+//! `LBDEM_BENCH_MAP_ONLY=1` first times the solid-fraction update alone, `STEPS × REPS`
+//! times (for profiling it, e.g. under callgrind).
 
 use std::sync::Arc;
 use std::time::Instant;
@@ -81,13 +83,27 @@ fn main() {
     let (mut f, mut t) = (Vec::new(), Vec::new());
     coupler.map(&p);
     let covered = coupler.cells().len() as f64 / (n * n * n) as f64;
-    let gamma: f64 = coupler.solid_fractions().iter().sum::<f64>() / (n * n * n) as f64;
+    let gamma: f64 = coupler.solid_fractions().sum::<f64>() / (n * n * n) as f64;
     println!(
         "lattice {n}³, {} spheres of 10 cells diameter, {threads} threads, sampling depth {depth}: {:.1}% of cells covered (solid fraction {:.1}%)",
         p.len(),
         100.0 * covered,
         100.0 * gamma
     );
+    if std::env::var("LBDEM_BENCH_MAP_ONLY").is_ok() {
+        let t0 = Instant::now();
+        for _ in 0..steps * reps {
+            for i in 0..p.len() {
+                let v = p.velocity[i];
+                p.position[i] += v;
+            }
+            pool.install(|| coupler.map(&p));
+        }
+        println!(
+            "map alone {:.2} ms",
+            1e3 * t0.elapsed().as_secs_f64() / (steps * reps) as f64
+        );
+    }
     let (mut plain, mut swept, mut mapped, mut reduced, mut whole) =
         (vec![], vec![], vec![], vec![], vec![]);
     solver.run(4);

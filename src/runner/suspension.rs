@@ -440,7 +440,7 @@ pub(crate) fn run_fixed(
     );
     m.insert("cells_per_diameter".into(), json!(s.cells_per_diameter));
     m.insert("solid_fraction".into(), json!(s.solid_fraction));
-    let covered: f64 = coupler.solid_fractions().iter().sum();
+    let covered: f64 = coupler.solid_fractions().sum();
     m.insert(
         "covered_volume_rel".into(),
         json!(covered / (4.0 / 3.0 * PI * (r / units.dx).powi(3))),
@@ -465,7 +465,7 @@ pub(crate) fn run_fixed(
         );
         m.insert("drag_error_rel".into(), json!(zh.map(|z| k / z - 1.0)));
         // Steady state: the body force on the fluid, Σ (1 − B) g per cell, is the drag.
-        let fluid_cells = (n * n * n) as f64 - coupler.cells().weights().iter().sum::<f64>();
+        let fluid_cells = (n * n * n) as f64 - coupler.cells().weights().sum::<f64>();
         let body = units.force_to_si(s.force * fluid_cells);
         m.insert(
             "momentum_balance_error_rel".into(),

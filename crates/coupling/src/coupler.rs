@@ -2,7 +2,7 @@
 
 use dem::Particles;
 use dem::math::Vec3;
-use lbm::SolidCells;
+use lbm::{PlaneCells, SolidCells};
 use rayon::prelude::*;
 
 use crate::fraction::Sampler;
@@ -56,63 +56,364 @@ impl Default for CouplerParams {
     }
 }
 
-/// One particle's share of one covered cell.
+/// A particle of a plane's bin, with the constants its cells need.
 #[derive(Clone, Copy, Debug)]
-struct Entry {
-    node: u32,
-    /// Index of the particle in its plane's bin.
-    slot: u32,
-    gamma: f64,
-    /// `x_n − x_p` (lattice units, minimum image on periodic axes).
-    arm: [f64; 3],
-}
-
-/// One covered cell of a plane.
-#[derive(Clone, Copy, Debug)]
-struct PlaneCell {
-    node: u32,
-    weight: f64,
-    velocity: [f64; 3],
-    gamma: f64,
-    /// End of its entries in the plane's list.
-    entries_end: u32,
+struct Slot {
+    /// Index in the particle arrays.
+    particle: u32,
+    /// Centre and radius (lattice units).
+    c: [f64; 3],
+    r: f64,
+    sampler: Sampler,
+    /// Velocity and `ω Δt` (lattice units): the surface velocity at arm `a` is
+    /// `u + w × a`.
+    u: [f64; 3],
+    w: [f64; 3],
 }
 
 /// A particle's x-interval `lo ..= hi` (wrapped) on one row of a plane.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, Default)]
 struct Piece {
     row: u32,
     slot: u32,
     lo: u32,
     hi: u32,
-    /// Unwrapped x = wrapped x + shift.
-    shift: i64,
+    /// Unwrapped x of node `idx` of the row: `idx + x0`.
+    x0: i64,
     dy: f64,
     dz: f64,
-    cx: f64,
-    r: f64,
 }
+
+impl Piece {
+    /// `x_n − x_p` of node `idx` (lattice units, unwrapped).
+    #[inline(always)]
+    fn arm(&self, idx: u32, cx: f64) -> [f64; 3] {
+        [(idx as i64 + self.x0) as f64 - cx, self.dy, self.dz]
+    }
+}
+
+/// Marks an owner that is a list of shares rather than one piece.
+const SHARED: u32 = 1 << 31;
 
 /// The covered cells of one plane z, and the particles that cover them.
 #[derive(Clone, Debug, Default)]
 struct Plane {
     /// Particles overlapping the plane (index, unwrapped plane index), in index order.
     bin: Vec<(u32, i64)>,
+    slots: Vec<Slot>,
     pieces: Vec<Piece>,
-    entries: Vec<Entry>,
-    cells: Vec<PlaneCell>,
-    /// Index of the plane's first cell in the lattice-wide list.
-    first_cell: usize,
+    /// Buffers of the sort of the pieces by row.
+    sorted: Vec<Piece>,
+    row_count: Vec<u32>,
+    /// Per covered cell (in the order of the lattice's plane cells): its solid fraction
+    /// `γ` (capped at 1), and its owner — the index of the one piece that covers it, or
+    /// `SHARED | k` for the `k`-th shared cell, whose shares `(piece, γ_i)` are
+    /// `shared[shared_end[k − 1] .. shared_end[k]]`.
+    cover: Vec<(f64, u32)>,
+    shared: Vec<(u32, f64)>,
+    shared_end: Vec<u32>,
+    /// Entries `(x, piece, γ)` of a row's overlapping pieces, to be merged.
+    scratch: Vec<(u32, u32, f64)>,
     /// Force and torque on each particle of the bin from this plane (lattice units).
     partial: Vec<(Vec3, Vec3)>,
+}
+
+/// What every plane's mapping shares.
+struct MapContext {
+    dims: [i64; 3],
+    periodic: [bool; 3],
+    tau: f64,
+    weighting: Weighting,
+}
+
+impl Plane {
+    /// Covers plane `kz` with the particles of its bin into `out` (the lattice's cells
+    /// of the plane): each particle's x-interval on each row; then row by row in x
+    /// order, so that the cells come out sorted with no sort of the plane. A cell one
+    /// particle covers (most) is written at once; where intervals overlap, the few
+    /// entries of the row are merged.
+    fn map(&mut self, kz: usize, out: &mut PlaneCells, cx: &MapContext) {
+        let dims = cx.dims;
+        out.clear();
+        self.cover.clear();
+        self.shared.clear();
+        self.shared_end.clear();
+        self.pieces.clear();
+        for (slot, (&(_, k), s)) in self.bin.iter().zip(&self.slots).enumerate() {
+            let (c, r) = (s.c, s.r);
+            // A cell can be covered only if its nearest point lies within r + ½ of the
+            // centre (a sampled leaf's centre is within r + h/2 of it); `gap(δ)` is
+            // that nearest distance along one axis.
+            let bound = (r + 0.5) * (r + 0.5);
+            let gap = |d: f64| (d.abs() - 0.5).max(0.0);
+            let dz = k as f64 - c[2];
+            let sz = gap(dz) * gap(dz);
+            if sz >= bound {
+                continue;
+            }
+            let ry = 0.5 + (bound - sz).sqrt();
+            for j in (c[1] - ry).ceil() as i64..=(c[1] + ry).floor() as i64 {
+                let Some(jy) = wrap(j, dims[1], cx.periodic[1]) else {
+                    continue;
+                };
+                let dy = j as f64 - c[1];
+                let syz = sz + gap(dy) * gap(dy);
+                if syz >= bound {
+                    continue;
+                }
+                let rx = 0.5 + (bound - syz).sqrt();
+                let (lo, hi) = ((c[0] - rx).ceil() as i64, (c[0] + rx).floor() as i64);
+                let base = dims[0] * (jy + dims[1] * kz as i64);
+                let mut push = |lo: i64, hi: i64, shift: i64| {
+                    if lo <= hi {
+                        self.pieces.push(Piece {
+                            row: jy as u32,
+                            slot: slot as u32,
+                            lo: lo as u32,
+                            hi: hi as u32,
+                            x0: shift - base,
+                            dy,
+                            dz,
+                        });
+                    }
+                };
+                if cx.periodic[0] {
+                    // Pieces of [lo, hi] in each period, in lattice coordinates.
+                    let mut a = lo;
+                    while a <= hi {
+                        let shift = a.div_euclid(dims[0]) * dims[0];
+                        let b = hi.min(shift + dims[0] - 1);
+                        push(a - shift, b - shift, shift);
+                        a = b + 1;
+                    }
+                } else {
+                    push(lo.max(0), hi.min(dims[0] - 1), 0);
+                }
+            }
+        }
+        // Pieces by row (a counting sort: they come per particle, row by row), then by
+        // x and particle within a row (an insertion sort of the row's few).
+        let ny = dims[1] as usize;
+        self.row_count.clear();
+        self.row_count.resize(ny + 1, 0);
+        for q in &self.pieces {
+            self.row_count[q.row as usize + 1] += 1;
+        }
+        for y in 0..ny {
+            self.row_count[y + 1] += self.row_count[y];
+        }
+        self.sorted.clear();
+        self.sorted.resize(
+            self.pieces.len(),
+            self.pieces.first().copied().unwrap_or_default(),
+        );
+        for q in &self.pieces {
+            let at = &mut self.row_count[q.row as usize];
+            self.sorted[*at as usize] = *q;
+            *at += 1;
+        }
+        std::mem::swap(&mut self.pieces, &mut self.sorted);
+        // Now row_count[y] is the end of row y's pieces.
+        let mut start = 0;
+        for y in 0..ny {
+            let end = self.row_count[y] as usize;
+            let row = &mut self.pieces[start..end];
+            for i in 1..row.len() {
+                let mut j = i;
+                while j > 0 && (row[j - 1].lo, row[j - 1].slot) > (row[j].lo, row[j].slot) {
+                    row.swap(j - 1, j);
+                    j -= 1;
+                }
+            }
+            start = end;
+        }
+        let full = cx.weighting.weight(1.0, cx.tau);
+        let mut g = 0;
+        while g < self.pieces.len() {
+            // The run g..h of pieces on one row whose intervals overlap.
+            let (row, mut hi) = (self.pieces[g].row, self.pieces[g].hi);
+            let mut h = g + 1;
+            while h < self.pieces.len() && self.pieces[h].row == row && self.pieces[h].lo <= hi {
+                hi = hi.max(self.pieces[h].hi);
+                h += 1;
+            }
+            let base = (dims[0] as u32) * (row + dims[1] as u32 * kz as u32);
+            if h == g + 1 {
+                let q = self.pieces[g];
+                let s = &self.slots[q.slot as usize];
+                let (first, last) = (base + q.lo, base + q.hi);
+                // The cells wholly inside (centre within r − √3/2) need no sampling: the
+                // nodes idx with |idx + x0 − cx| ≤ w, clipped to the piece.
+                let w2 = s.sampler.inside2() - q.dy * q.dy - q.dz * q.dz;
+                let (a, b) = if w2 > 0.0 {
+                    let w = w2.sqrt();
+                    let a = ((s.c[0] - w).ceil() as i64 - q.x0).max(first as i64);
+                    let b = ((s.c[0] + w).floor() as i64 - q.x0).min(last as i64);
+                    if a <= b {
+                        (a as u32, b as u32 + 1)
+                    } else {
+                        (first, first)
+                    }
+                } else {
+                    (first, first)
+                };
+                let cover = &mut self.cover;
+                let sampled = |range: std::ops::Range<u32>,
+                               out: &mut PlaneCells,
+                               cover: &mut Vec<(f64, u32)>| {
+                    for idx in range {
+                        let arm = q.arm(idx, s.c[0]);
+                        let gamma = s.sampler.fraction(arm);
+                        if gamma > 0.0 {
+                            out.push(
+                                idx as usize,
+                                cx.weighting.weight(gamma, cx.tau),
+                                s.velocity(arm),
+                            );
+                            cover.push((gamma, g as u32));
+                        }
+                    }
+                };
+                sampled(first..a, out, cover);
+                for idx in a..b {
+                    out.push(idx as usize, full, s.velocity(q.arm(idx, s.c[0])));
+                }
+                let n = (b - a) as usize;
+                cover.resize(cover.len() + n, (1.0, g as u32));
+                sampled(b.max(first)..last + 1, out, cover);
+            } else {
+                self.merge(g..h, base, out, cx);
+            }
+            g = h;
+        }
+    }
+
+    /// The cells of the overlapping pieces `run` of one row (whose first node is
+    /// `base`): entries sorted by node, then by piece; a cell of several particles gets
+    /// `γ = min(Σ γ_i, 1)` and the share-weighted surface velocity.
+    fn merge(
+        &mut self,
+        run: std::ops::Range<usize>,
+        base: u32,
+        out: &mut PlaneCells,
+        cx: &MapContext,
+    ) {
+        self.scratch.clear();
+        for q in run {
+            let piece = &self.pieces[q];
+            let s = &self.slots[piece.slot as usize];
+            for idx in base + piece.lo..=base + piece.hi {
+                let gamma = s.sampler.fraction(piece.arm(idx, s.c[0]));
+                if gamma > 0.0 {
+                    self.scratch.push((idx, q as u32, gamma));
+                }
+            }
+        }
+        // Runs sorted by node, one per piece in piece order: a stable sort by node
+        // merges them and keeps the pieces in order within a node.
+        self.scratch.sort_by_key(|e| e.0);
+        let e = &self.scratch;
+        let mut k = 0;
+        while k < e.len() {
+            let idx = e[k].0;
+            let mut end = k + 1;
+            while end < e.len() && e[end].0 == idx {
+                end += 1;
+            }
+            let velocity = |&(idx, q, _): &(u32, u32, f64)| {
+                let piece = &self.pieces[q as usize];
+                let s = &self.slots[piece.slot as usize];
+                s.velocity(piece.arm(idx, s.c[0]))
+            };
+            if end == k + 1 {
+                let gamma = e[k].2;
+                out.push(
+                    idx as usize,
+                    cx.weighting.weight(gamma, cx.tau),
+                    velocity(&e[k]),
+                );
+                self.cover.push((gamma, e[k].1));
+            } else {
+                let (mut sum, mut v) = (0.0, [0.0; 3]);
+                for entry in &e[k..end] {
+                    let vs = velocity(entry);
+                    for d in 0..3 {
+                        v[d] += entry.2 * vs[d];
+                    }
+                    sum += entry.2;
+                    self.shared.push((entry.1, entry.2));
+                }
+                let gamma = sum.min(1.0);
+                out.push(
+                    idx as usize,
+                    cx.weighting.weight(gamma, cx.tau),
+                    v.map(|x| x / sum),
+                );
+                self.cover
+                    .push((gamma, SHARED | self.shared_end.len() as u32));
+                self.shared_end.push(self.shared.len() as u32);
+            }
+            k = end;
+        }
+    }
+
+    /// Force and torque on each particle of the bin from this plane's cells, whose
+    /// exchange the lattice step left in `cells` (lattice units): `−share · exchange`
+    /// and the arm's cross product with it, summed in cell order.
+    fn forces(&mut self, cells: &PlaneCells) {
+        self.partial.clear();
+        self.partial
+            .resize(self.slots.len(), (Vec3::zeros(), Vec3::zeros()));
+        let mut add = |q: u32, idx: u32, f: [f64; 3]| {
+            let piece = &self.pieces[q as usize];
+            let arm = piece.arm(idx, self.slots[piece.slot as usize].c[0]);
+            let (f, arm) = (Vec3::from(f), Vec3::from(arm));
+            let part = &mut self.partial[piece.slot as usize];
+            part.0 += f;
+            part.1 += arm.cross(&f);
+        };
+        for ((&idx, ex), &(_, owner)) in cells.nodes().iter().zip(cells.exchange()).zip(&self.cover)
+        {
+            if owner & SHARED == 0 {
+                add(owner, idx, ex.map(|x| -x));
+            } else {
+                let k = (owner & !SHARED) as usize;
+                let start = if k == 0 {
+                    0
+                } else {
+                    self.shared_end[k - 1] as usize
+                };
+                let shares = &self.shared[start..self.shared_end[k] as usize];
+                let inv = 1.0 / shares.iter().map(|s| s.1).sum::<f64>();
+                for &(q, gamma) in shares {
+                    let s = -gamma * inv;
+                    add(q, idx, ex.map(|x| x * s));
+                }
+            }
+        }
+    }
+}
+
+impl Slot {
+    /// The surface velocity at arm `a` (lattice units).
+    #[inline(always)]
+    fn velocity(&self, a: [f64; 3]) -> [f64; 3] {
+        let (u, w) = (self.u, self.w);
+        [
+            u[0] + w[1] * a[2] - w[2] * a[1],
+            u[1] + w[2] * a[0] - w[0] * a[2],
+            u[2] + w[0] * a[1] - w[1] * a[0],
+        ]
+    }
 }
 
 /// Maps particles onto a lattice as partially saturated cells and reduces the
 /// momentum exchange of a step back to a force and a torque per particle.
 ///
-/// Both directions work plane by plane (z), in parallel, with buffers kept between
-/// steps; every sum runs in a fixed order (nodes, then particles by index, then planes
-/// in order), so the results do not depend on the thread count.
+/// Both directions work plane by plane (z), in parallel, straight into the lattice's
+/// plane cells, with buffers kept between steps; every sum runs in a fixed order (cells,
+/// then particles by index, then planes in order), so the results do not depend on the
+/// thread count.
 #[derive(Clone, Debug)]
 pub struct Coupler {
     dims: [usize; 3],
@@ -120,7 +421,6 @@ pub struct Coupler {
     tau: f64,
     params: CouplerParams,
     cells: SolidCells,
-    gamma: Vec<f64>,
     planes: Vec<Plane>,
 }
 
@@ -132,8 +432,7 @@ impl Coupler {
             units,
             tau,
             params,
-            cells: SolidCells::new(),
-            gamma: Vec::new(),
+            cells: SolidCells::new(dims),
             planes: vec![Plane::default(); dims[2]],
         }
     }
@@ -160,8 +459,8 @@ impl Coupler {
 
     /// Solid fraction `γ` of each covered cell (capped at 1), in the order of
     /// [`Coupler::cells`].
-    pub fn solid_fractions(&self) -> &[f64] {
-        &self.gamma
+    pub fn solid_fractions(&self) -> impl Iterator<Item = f64> + '_ {
+        self.planes.iter().flat_map(|p| p.cover.iter().map(|c| c.0))
     }
 
     /// The lattice position (node units) of an SI point.
@@ -174,235 +473,73 @@ impl Coupler {
     /// particle's share `γ_i / Σ γ`), the weight `B`, and the share-weighted surface
     /// velocity `v_p + ω_p × (x − x_p)`.
     pub fn map(&mut self, particles: &Particles) {
-        let [nx, ny, nz] = self.dims;
-        let dims = [nx as i64, ny as i64, nz as i64];
+        let dims = self.dims.map(|n| n as i64);
         let dx = self.units.dx;
         let depth = self.params.depth;
-        let periodic = self.params.periodic;
         let origin = self.params.origin;
-        let (tau, weighting) = (self.tau, self.params.weighting);
-        let to_lattice = self.units.dt / dx;
-        let centre = |p: usize| lattice_position(&particles.position[p], origin, dx);
+        let dt = self.units.dt;
         // Particles by the planes they overlap (|z − c| < r + 1 bounds every covered
-        // cell, see below), in index order.
+        // cell, see `Plane::map`), in index order.
         for plane in &mut self.planes {
             plane.bin.clear();
         }
         for p in 0..particles.len() {
-            let c = centre(p);
+            let c = lattice_position(&particles.position[p], origin, dx);
             let r = particles.radius[p] / dx;
             for k in (c[2] - r - 1.0).ceil() as i64..=(c[2] + r + 1.0).floor() as i64 {
-                if let Some(kz) = wrap(k, dims[2], periodic[2]) {
+                if let Some(kz) = wrap(k, dims[2], self.params.periodic[2]) {
                     self.planes[kz as usize].bin.push((p as u32, k));
                 }
             }
         }
+        let context = MapContext {
+            dims,
+            periodic: self.params.periodic,
+            tau: self.tau,
+            weighting: self.params.weighting,
+        };
         self.planes
             .par_iter_mut()
+            .zip(self.cells.planes_mut())
             .enumerate()
-            .for_each(|(kz, plane)| {
-                plane.entries.clear();
-                plane.cells.clear();
-                // Each particle's x-interval on each row of the plane, split at the
-                // periodic seam; then row by row in x order, so that the entries come out
-                // sorted by node with no sort of the whole plane.
-                plane.pieces.clear();
-                for (slot, &(p, k)) in plane.bin.iter().enumerate() {
+            .for_each(|(kz, (plane, out))| {
+                plane.slots.clear();
+                for &(p, _) in &plane.bin {
                     let p = p as usize;
-                    let c = centre(p);
+                    let c = lattice_position(&particles.position[p], origin, dx);
+                    let (u, w) = (particles.velocity[p], particles.angular_velocity[p]);
                     let r = particles.radius[p] / dx;
-                    // A cell can be covered only if its nearest point lies within r + ½ of
-                    // the centre (a sampled leaf's centre is within r + h/2 of it); `gap(δ)`
-                    // is that nearest distance along one axis.
-                    let bound = (r + 0.5) * (r + 0.5);
-                    let gap = |d: f64| (d.abs() - 0.5).max(0.0);
-                    let dz = k as f64 - c[2];
-                    let sz = gap(dz) * gap(dz);
-                    if sz >= bound {
-                        continue;
-                    }
-                    let ry = 0.5 + (bound - sz).sqrt();
-                    for j in (c[1] - ry).ceil() as i64..=(c[1] + ry).floor() as i64 {
-                        let Some(jy) = wrap(j, dims[1], periodic[1]) else {
-                            continue;
-                        };
-                        let dy = j as f64 - c[1];
-                        let syz = sz + gap(dy) * gap(dy);
-                        if syz >= bound {
-                            continue;
-                        }
-                        let rx = 0.5 + (bound - syz).sqrt();
-                        let (lo, hi) = ((c[0] - rx).ceil() as i64, (c[0] + rx).floor() as i64);
-                        let mut push = |lo: i64, hi: i64, shift: i64| {
-                            if lo <= hi {
-                                plane.pieces.push(Piece {
-                                    row: jy as u32,
-                                    slot: slot as u32,
-                                    lo: lo as u32,
-                                    hi: hi as u32,
-                                    shift,
-                                    dy,
-                                    dz,
-                                    cx: c[0],
-                                    r,
-                                });
-                            }
-                        };
-                        if periodic[0] {
-                            // Pieces of [lo, hi] in each period, in lattice coordinates.
-                            let mut a = lo;
-                            while a <= hi {
-                                let shift = a.div_euclid(dims[0]) * dims[0];
-                                let b = hi.min(shift + dims[0] - 1);
-                                push(a - shift, b - shift, shift);
-                                a = b + 1;
-                            }
-                        } else {
-                            push(lo.max(0), hi.min(dims[0] - 1), 0);
-                        }
-                    }
-                }
-                plane.pieces.sort_unstable_by_key(|q| {
-                    ((q.row as u64) << 40) | ((q.lo as u64) << 20) | q.slot as u64
-                });
-                let mut g = 0;
-                while g < plane.pieces.len() {
-                    let row = plane.pieces[g].row;
-                    let mut h = g;
-                    while h < plane.pieces.len() && plane.pieces[h].row == row {
-                        h += 1;
-                    }
-                    let base = dims[0] as u32 * (row + dims[1] as u32 * kz as u32);
-                    let first = plane.entries.len();
-                    for q in &plane.pieces[g..h] {
-                        let sampler = Sampler::new(q.r, depth);
-                        for ix in q.lo..=q.hi {
-                            let arm = [(ix as i64 + q.shift) as f64 - q.cx, q.dy, q.dz];
-                            let gamma = sampler.fraction(arm);
-                            if gamma > 0.0 {
-                                plane.entries.push(Entry {
-                                    node: base + ix,
-                                    slot: q.slot,
-                                    gamma,
-                                    arm,
-                                });
-                            }
-                        }
-                    }
-                    if h - g > 1 {
-                        // Several particles on this row: order its few entries by node.
-                        plane.entries[first..]
-                            .sort_unstable_by_key(|e| ((e.node as u64) << 32) | e.slot as u64);
-                    }
-                    g = h;
-                }
-                let e = &plane.entries;
-                let mut k = 0;
-                while k < e.len() {
-                    let node = e[k].node;
-                    let mut end = k;
-                    let mut sum = 0.0;
-                    let mut v = [0.0; 3];
-                    while end < e.len() && e[end].node == node {
-                        let p = plane.bin[e[end].slot as usize].0 as usize;
-                        let w = particles.angular_velocity[p];
-                        let u = particles.velocity[p];
-                        let [ax, ay, az] = e[end].arm.map(|a| a * dx);
-                        let vs = [
-                            u[0] + w[1] * az - w[2] * ay,
-                            u[1] + w[2] * ax - w[0] * az,
-                            u[2] + w[0] * ay - w[1] * ax,
-                        ];
-                        for d in 0..3 {
-                            v[d] += e[end].gamma * vs[d];
-                        }
-                        sum += e[end].gamma;
-                        end += 1;
-                    }
-                    let gamma = sum.min(1.0);
-                    let scale = to_lattice / sum;
-                    plane.cells.push(PlaneCell {
-                        node,
-                        weight: weighting.weight(gamma, tau),
-                        velocity: v.map(|x| x * scale),
-                        gamma,
-                        entries_end: end as u32,
+                    plane.slots.push(Slot {
+                        particle: p as u32,
+                        c,
+                        r,
+                        sampler: Sampler::new(r, depth),
+                        u: [0, 1, 2].map(|d| u[d] * dt / dx),
+                        w: [0, 1, 2].map(|d| w[d] * dt),
                     });
-                    k = end;
                 }
+                plane.map(kz, out, &context);
             });
-
-        // Lay the planes' cells out one after the other, in parallel.
-        let mut total = 0;
-        for plane in &mut self.planes {
-            plane.first_cell = total;
-            total += plane.cells.len();
-        }
-        self.gamma.resize(total, 0.0);
-        self.cells.resize(total);
-        {
-            let (nodes, weights, velocities) = self.cells.parts_mut();
-            let mut chunks = Vec::with_capacity(nz);
-            let (mut n_rest, mut w_rest, mut v_rest, mut g_rest) =
-                (nodes, weights, velocities, &mut self.gamma[..]);
-            for plane in &self.planes {
-                let len = plane.cells.len();
-                let (n0, n1) = n_rest.split_at_mut(len);
-                let (w0, w1) = w_rest.split_at_mut(len);
-                let (v0, v1) = v_rest.split_at_mut(len);
-                let (g0, g1) = g_rest.split_at_mut(len);
-                chunks.push((plane, n0, w0, v0, g0));
-                (n_rest, w_rest, v_rest, g_rest) = (n1, w1, v1, g1);
-            }
-            chunks.into_par_iter().for_each(|(plane, n, w, v, g)| {
-                for (k, c) in plane.cells.iter().enumerate() {
-                    n[k] = c.node;
-                    w[k] = c.weight;
-                    v[k] = c.velocity;
-                    g[k] = c.gamma;
-                }
-            });
-        }
-        self.cells.finish(self.dims);
     }
 
     /// Hydrodynamic force and torque on each of `n` particles (SI) from the exchange of
     /// the last lattice step (Eqs. 24–25): `F = −Σ_cells share · B Σ_a Ω_a^s e_a`,
     /// `T = −Σ (x_n − x_p) × share · B Σ_a Ω_a^s e_a`, each converted with
-    /// `ρ₀ Δx⁴/Δt²` (force) and `ρ₀ Δx⁵/Δt²` (torque). Summed per plane in node
+    /// `ρ₀ Δx⁴/Δt²` (force) and `ρ₀ Δx⁵/Δt²` (torque). Summed per plane in cell
     /// order, then over planes in order: the same for any thread count.
     pub fn forces(&mut self, n: usize, force: &mut Vec<Vec3>, torque: &mut Vec<Vec3>) {
-        let exchange = self.cells.exchange();
-        self.planes.par_iter_mut().for_each(|plane| {
-            plane.partial.clear();
-            plane
-                .partial
-                .resize(plane.bin.len(), (Vec3::zeros(), Vec3::zeros()));
-            let mut start = 0usize;
-            for (c, cell) in plane.cells.iter().enumerate() {
-                let end = cell.entries_end as usize;
-                let entries = &plane.entries[start..end];
-                let ex = exchange[plane.first_cell + c];
-                let inv = 1.0 / entries.iter().map(|e| e.gamma).sum::<f64>();
-                for e in entries {
-                    let s = -e.gamma * inv;
-                    let f = Vec3::new(ex[0] * s, ex[1] * s, ex[2] * s);
-                    let arm = Vec3::new(e.arm[0], e.arm[1], e.arm[2]);
-                    let part = &mut plane.partial[e.slot as usize];
-                    part.0 += f;
-                    part.1 += arm.cross(&f);
-                }
-                start = end;
-            }
-        });
+        self.planes
+            .par_iter_mut()
+            .zip(self.cells.planes())
+            .for_each(|(plane, cells)| plane.forces(cells));
         force.clear();
         force.resize(n, Vec3::zeros());
         torque.clear();
         torque.resize(n, Vec3::zeros());
         for plane in &self.planes {
-            for (&(p, _), (f, t)) in plane.bin.iter().zip(&plane.partial) {
-                force[p as usize] += f;
-                torque[p as usize] += t;
+            for (s, (f, t)) in plane.slots.iter().zip(&plane.partial) {
+                force[s.particle as usize] += f;
+                torque[s.particle as usize] += t;
             }
         }
         let fs = self.units.force_to_si(1.0);
@@ -419,8 +556,10 @@ impl Coupler {
     pub fn solid_fraction_field(&self) -> Vec<f64> {
         let [nx, ny, nz] = self.dims;
         let mut out = vec![0.0; nx * ny * nz];
-        for (k, &node) in self.cells.nodes().iter().enumerate() {
-            out[node as usize] = self.gamma[k];
+        for (plane, cells) in self.planes.iter().zip(self.cells.planes()) {
+            for (&node, &(g, _)) in cells.nodes().iter().zip(&plane.cover) {
+                out[node as usize] = g;
+            }
         }
         out
     }
@@ -474,7 +613,7 @@ mod tests {
             };
             let mut cp = Coupler::new([24, 24, 24], units, 0.8, params);
             cp.map(&p);
-            let mapped: f64 = cp.solid_fractions().iter().sum();
+            let mapped: f64 = cp.solid_fractions().sum();
             // Brute force over a generous box.
             let mut brute = 0.0;
             let mut count = 0;
@@ -510,18 +649,19 @@ mod tests {
         p.add(Vec3::new(5.9, 8.0, 8.0), 3.0, 1.0, 0);
         let mut c = Coupler::new([16, 16, 16], units, 0.8, CouplerParams::default());
         c.map(&p);
-        let total: f64 = c.solid_fractions().iter().sum();
+        let total: f64 = c.solid_fractions().sum();
         let exact = 2.0 * 4.0 / 3.0 * std::f64::consts::PI * 27.0;
         // The overlap region of the two spheres is capped (each cell at most 1).
         assert!(total <= exact * (1.0 + 2e-3), "{total} vs {exact}");
         assert!(total > exact * 0.99);
-        assert!(c.solid_fractions().iter().all(|&g| g > 0.0 && g <= 1.0));
+        assert!(c.solid_fractions().all(|g| g > 0.0 && g <= 1.0));
         // The first sphere wraps to x = 13..15.
         let [nx, ny, _] = [16usize, 16, 16];
-        let wrapped = c.cells().nodes().iter().any(|&n| n as usize % nx == 15);
+        let wrapped = c.cells().nodes().any(|n| n as usize % nx == 15);
         assert!(wrapped);
         // Nodes are sorted and unique.
-        assert!(c.cells().nodes().windows(2).all(|w| w[0] < w[1]));
+        let nodes: Vec<u32> = c.cells().nodes().collect();
+        assert!(nodes.windows(2).all(|w| w[0] < w[1]));
         let _ = ny;
     }
 }

@@ -63,6 +63,12 @@ impl Sampler {
         }
     }
 
+    /// `(r − √3/2)²`: a unit cell whose centre lies within it is wholly inside (negative
+    /// if none is).
+    pub fn inside2(&self) -> f64 {
+        self.inner2[0]
+    }
+
     /// Covered share of the unit cell centred at `c` (relative to the sphere centre).
     /// Cells wholly inside or outside are decided here, inline; only the cells the
     /// surface cuts go to the (recursive, out-of-line) sampling.
@@ -109,26 +115,20 @@ impl Sampler {
     }
 
     /// The mean of the 8 leaves (level `l`, side `h`, centres `c ± q`) of a cell: the
-    /// same values as [`Sampler::level`] on each (the squares are shared between the
-    /// octants, and dividing by the power of two `h` is exact as a product), unrolled
-    /// without a call per leaf. (Separate array passes that the compiler turns into
-    /// vector roots measured slower.)
+    /// same values as [`Sampler::level`] on each, without its branches — the clamped
+    /// ramp is already 0 beyond `r + √3 h/2` and 1 within `r − √3 h/2` (the
+    /// curvature correction moves its radius by `h²/12r` only) — so that the 8 roots go
+    /// through in vectors. The squares are shared between the octants, and dividing by
+    /// the power of two `h` is exact as a product.
     #[inline(always)]
     fn leaves(&self, c: [f64; 3], l: usize, q: f64, h: f64) -> f64 {
         let sq = |a: f64| [(a - q) * (a - q), (a + q) * (a + q)];
         let (xs, ys, zs) = (sq(c[0]), sq(c[1]), sq(c[2]));
-        let (outer, inner, rho, inv_h) = (self.outer2[l], self.inner2[l], self.rho[l], 1.0 / h);
+        let (rho, inv_h) = (self.rho[l], 1.0 / h);
         let mut v = [0.0; 8];
         for (k, out) in v.iter_mut().enumerate() {
             let d2 = xs[k >> 2] + ys[(k >> 1) & 1] + zs[k & 1];
-            let ramp = (0.5 + (rho - d2.sqrt()) * inv_h).clamp(0.0, 1.0);
-            *out = if d2 >= outer {
-                0.0
-            } else if d2 <= inner {
-                1.0
-            } else {
-                ramp
-            };
+            *out = (0.5 + (rho - d2.sqrt()) * inv_h).clamp(0.0, 1.0);
         }
         0.125 * (((v[0] + v[1]) + (v[2] + v[3])) + ((v[4] + v[5]) + (v[6] + v[7])))
     }

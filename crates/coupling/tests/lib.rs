@@ -124,7 +124,7 @@ fn fixed_sphere_k(
     }
     // Momentum balance of the steady state: the body force on the fluid equals the drag.
     let fluid: f64 = (0..solver.geometry().len()).map(|_| 1.0).sum::<f64>()
-        - coupler.cells().weights().iter().sum::<f64>();
+        - coupler.cells().weights().sum::<f64>();
     (k, f[0][0] / (g * fluid))
 }
 

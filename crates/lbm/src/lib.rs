@@ -23,6 +23,6 @@ mod streaming;
 pub use collision::{Collision, Rates};
 pub use error::LbmError;
 pub use geometry::{Face, Geometry, Node};
-pub use psm::SolidCells;
+pub use psm::{PlaneCells, SolidCells};
 pub use solver::{FluidSums, Params, Solver, equilibrium};
 pub use streaming::Isa;

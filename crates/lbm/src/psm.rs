@@ -8,29 +8,45 @@
 //!
 //! where `Δ_a` is the ordinary (BGK or TRT, Guo-forced) collision change, inside the one
 //! fused stream-collide sweep, and writes back the momentum each node gave the fluid
-//! through the solid term, `B Σ_a Ω_a^s e_a` ([`SolidCells::exchange`]). The reaction
+//! through the solid term, `B Σ_a Ω_a^s e_a` ([`PlaneCells::exchange`]). The reaction
 //! on the solid is its negative (Eq. 24). How `B` follows from the solid fraction, and
 //! how several solids share a node, is the coupling's business: this crate knows
 //! nothing of particles.
 
 use crate::Real;
 
-/// The covered nodes of one time step, sorted by node index.
+/// The covered nodes of one plane `z`, sorted by node index.
+///
+/// Filled by [`PlaneCells::push`] in increasing node order (each push is checked), so
+/// that the coupling can fill the planes in parallel and the sweep read them directly.
 #[derive(Clone, Debug, Default)]
-pub struct SolidCells {
+pub struct PlaneCells {
+    /// First node of the plane, its end, and the row length `nx`.
+    first: usize,
+    end: usize,
+    nx: usize,
     idx: Vec<u32>,
     weight: Vec<Real>,
     velocity: Vec<[Real; 3]>,
+    /// One entry per cell after a step (written by the sweep), empty before.
     pub(crate) exchange: Vec<[Real; 3]>,
-    /// `row_start[row] ..row_start[row + 1]` are the cells of row `y + ny z`.
-    pub(crate) row_start: Vec<u32>,
-    dims: [usize; 3],
+    /// `row_start[y]`: the first cell of row `y`, for the rows up to the last cell's.
+    row_start: Vec<u32>,
+    /// First node after the last row opened in `row_start`.
+    row_end: usize,
 }
 
-impl SolidCells {
-    /// An empty list.
-    pub fn new() -> Self {
-        Self::default()
+impl PlaneCells {
+    fn new(dims: [usize; 3], z: usize) -> Self {
+        let [nx, ny, _] = dims;
+        let first = z * nx * ny;
+        Self {
+            first,
+            end: first + nx * ny,
+            nx,
+            row_end: first,
+            ..Self::default()
+        }
     }
 
     /// Removes every cell (keeps the allocations).
@@ -40,80 +56,45 @@ impl SolidCells {
         self.velocity.clear();
         self.exchange.clear();
         self.row_start.clear();
+        self.row_end = self.first;
     }
 
     /// Appends node `idx` (linear, x fastest) with weight `b ∈ [0, 1]` and solid velocity
-    /// `v` (lattice units). Nodes must come in increasing order, each once.
+    /// `v` (lattice units).
     ///
     /// # Panics
-    /// If `idx` does not exceed the previous node, or `b` is outside `[0, 1]`.
+    /// If `idx` lies outside this plane or does not exceed the previous node, or `b` is
+    /// outside `[0, 1]`.
+    #[inline(always)]
     pub fn push(&mut self, idx: usize, b: Real, v: [Real; 3]) {
-        assert!(
-            self.idx.last().is_none_or(|&l| (l as usize) < idx),
-            "solid cells must be pushed in increasing node order"
-        );
-        assert!((0.0..=1.0).contains(&b), "weight B = {b} outside [0, 1]");
+        let after_last = match self.idx.last() {
+            Some(&l) => (l as usize) < idx,
+            None => idx >= self.first,
+        };
+        if !(idx < self.end && after_last && (0.0..=1.0).contains(&b)) {
+            self.refuse(idx, b);
+        }
+        while idx >= self.row_end {
+            self.row_start.push(self.idx.len() as u32);
+            self.row_end += self.nx;
+        }
         self.idx.push(idx as u32);
         self.weight.push(b);
         self.velocity.push(v);
+        self.exchange.clear();
     }
 
-    /// Sets the number of cells to `n` (new ones empty), for filling through
-    /// [`SolidCells::parts_mut`].
-    pub fn resize(&mut self, n: usize) {
-        self.idx.resize(n, 0);
-        self.weight.resize(n, 0.0);
-        self.velocity.resize(n, [0.0; 3]);
-        self.row_start.clear();
-    }
-
-    /// Node indices, weights and velocities, to fill in place (e.g. in parallel);
-    /// [`SolidCells::finish`] checks them.
-    pub fn parts_mut(&mut self) -> (&mut [u32], &mut [Real], &mut [[Real; 3]]) {
-        self.row_start.clear();
-        (&mut self.idx, &mut self.weight, &mut self.velocity)
-    }
-
-    /// Ends a list for a lattice of `dims`: indexes the rows and zeroes the exchange.
-    ///
-    /// # Panics
-    /// If a node lies outside the lattice, the nodes are not strictly increasing, or a
-    /// weight lies outside `[0, 1]`.
-    pub fn finish(&mut self, dims: [usize; 3]) {
-        let [nx, ny, nz] = dims;
-        if let Some(&last) = self.idx.last() {
-            assert!(
-                (last as usize) < nx * ny * nz,
-                "solid cell outside the lattice"
+    /// The panic of a [`PlaneCells::push`] that breaks the rules.
+    #[cold]
+    #[inline(never)]
+    fn refuse(&self, idx: usize, b: Real) -> ! {
+        if (0.0..=1.0).contains(&b) {
+            panic!(
+                "solid cell {idx}: solid cells must lie in their plane ({} .. {}), in increasing node order",
+                self.first, self.end
             );
         }
-        assert!(
-            self.idx.windows(2).all(|w| w[0] < w[1]),
-            "solid cells must be in strictly increasing node order"
-        );
-        assert!(
-            self.weight.iter().all(|b| (0.0..=1.0).contains(b)),
-            "a weight B lies outside [0, 1]"
-        );
-        self.dims = dims;
-        self.row_start.clear();
-        self.row_start.reserve(ny * nz + 1);
-        let mut k = 0usize;
-        for row in 0..=ny * nz {
-            while k < self.idx.len() && (self.idx[k] as usize) < row * nx {
-                k += 1;
-            }
-            self.row_start.push(k as u32);
-        }
-        self.exchange.clear();
-        self.exchange.resize(self.idx.len(), [0.0; 3]);
-    }
-
-    /// Whether [`SolidCells::finish`] was called for `dims` since the last change.
-    pub(crate) fn is_ready_for(&self, dims: [usize; 3]) -> bool {
-        self.dims == dims
-            && self.row_start.len() == dims[1] * dims[2] + 1
-            && self.exchange.len() == self.idx.len()
+        panic!("weight B = {b} outside [0, 1]");
     }
 
     /// Number of cells.
@@ -142,9 +123,36 @@ impl SolidCells {
     }
 
     /// Momentum each cell gave the fluid through the solid term in the last step,
-    /// `B Σ_a Ω_a^s e_a` (lattice units); zero for cells on non-fluid nodes.
+    /// `B Σ_a Ω_a^s e_a` (lattice units); zero for cells on non-fluid nodes. Empty
+    /// until a step has been made with these cells.
     pub fn exchange(&self) -> &[[Real; 3]] {
         &self.exchange
+    }
+
+    /// Room for the exchange of every cell, for the sweep to write (it zeroes them all
+    /// first); [`PlaneCells::exchange_written`] ends it.
+    pub(crate) fn exchange_room(&mut self) -> *mut [Real; 3] {
+        self.exchange.clear();
+        self.exchange.reserve(self.idx.len());
+        self.exchange.as_mut_ptr()
+    }
+
+    /// Marks the exchange of every cell as written.
+    ///
+    /// # Safety
+    /// All `len()` entries from [`PlaneCells::exchange_room`]'s pointer must have been
+    /// written since.
+    pub(crate) unsafe fn exchange_written(&mut self) {
+        // SAFETY: the caller's promise; the room was reserved for len() entries.
+        unsafe { self.exchange.set_len(self.idx.len()) };
+    }
+
+    /// The first cell of row `y` and the nodes of its cells.
+    pub(crate) fn row(&self, y: usize) -> (usize, &[u32]) {
+        let n = self.idx.len();
+        let a = self.row_start.get(y).map_or(n, |&a| a as usize);
+        let b = self.row_start.get(y + 1).map_or(n, |&b| b as usize);
+        (a, &self.idx[a..b])
     }
 
     pub(crate) fn weight_ptr(&self) -> *const Real {
@@ -154,12 +162,142 @@ impl SolidCells {
     pub(crate) fn velocity_ptr(&self) -> *const [Real; 3] {
         self.velocity.as_ptr()
     }
+}
 
-    pub(crate) fn row(&self, row: usize) -> (usize, &[u32]) {
-        let (a, b) = (
-            self.row_start[row] as usize,
-            self.row_start[row + 1] as usize,
+/// The covered nodes of one time step on a lattice, plane by plane (z), each plane's
+/// sorted by node index.
+#[derive(Clone, Debug, Default)]
+pub struct SolidCells {
+    dims: [usize; 3],
+    planes: Vec<PlaneCells>,
+}
+
+impl SolidCells {
+    /// An empty list for a lattice of `dims` nodes.
+    pub fn new(dims: [usize; 3]) -> Self {
+        Self {
+            dims,
+            planes: (0..dims[2]).map(|z| PlaneCells::new(dims, z)).collect(),
+        }
+    }
+
+    /// The lattice's dimensions.
+    pub fn dims(&self) -> [usize; 3] {
+        self.dims
+    }
+
+    /// Removes every cell (keeps the allocations).
+    pub fn clear(&mut self) {
+        for p in &mut self.planes {
+            p.clear();
+        }
+    }
+
+    /// Appends node `idx` (linear, x fastest) with weight `b ∈ [0, 1]` and solid velocity
+    /// `v` (lattice units) to its plane. Nodes must come in increasing order per plane,
+    /// each once.
+    ///
+    /// # Panics
+    /// If `idx` lies outside the lattice or does not exceed the previous node of its
+    /// plane, or `b` is outside `[0, 1]`.
+    pub fn push(&mut self, idx: usize, b: Real, v: [Real; 3]) {
+        let plane = idx / (self.dims[0] * self.dims[1]).max(1);
+        assert!(plane < self.planes.len(), "solid cell outside the lattice");
+        self.planes[plane].push(idx, b, v);
+    }
+
+    /// The planes, z in order.
+    pub fn planes(&self) -> &[PlaneCells] {
+        &self.planes
+    }
+
+    /// The planes, to fill in place (e.g. in parallel).
+    pub fn planes_mut(&mut self) -> &mut [PlaneCells] {
+        &mut self.planes
+    }
+
+    /// Number of cells.
+    pub fn len(&self) -> usize {
+        self.planes.iter().map(PlaneCells::len).sum()
+    }
+
+    /// Whether there are none.
+    pub fn is_empty(&self) -> bool {
+        self.planes.iter().all(PlaneCells::is_empty)
+    }
+
+    /// Node indices, in increasing order.
+    pub fn nodes(&self) -> impl Iterator<Item = u32> + '_ {
+        self.planes.iter().flat_map(|p| p.idx.iter().copied())
+    }
+
+    /// Weights `B`, in node order.
+    pub fn weights(&self) -> impl Iterator<Item = Real> + '_ {
+        self.planes.iter().flat_map(|p| p.weight.iter().copied())
+    }
+
+    /// Solid velocities (lattice units), in node order.
+    pub fn velocities(&self) -> impl Iterator<Item = [Real; 3]> + '_ {
+        self.planes.iter().flat_map(|p| p.velocity.iter().copied())
+    }
+
+    /// Momentum each cell gave the fluid through the solid term in the last step
+    /// ([`PlaneCells::exchange`]), in node order; empty until a step.
+    pub fn exchange(&self) -> impl Iterator<Item = [Real; 3]> + '_ {
+        self.planes.iter().flat_map(|p| p.exchange.iter().copied())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cells_are_indexed_by_plane_and_row() {
+        let dims = [4, 3, 2];
+        let mut c = SolidCells::new(dims);
+        // Plane 0: rows 0 and 2 (row 1 empty); plane 1: row 1.
+        for (idx, b) in [(1, 0.5), (2, 1.0), (9, 0.25), (12 + 5, 0.75)] {
+            c.push(idx, b, [0.0; 3]);
+        }
+        assert_eq!(c.len(), 4);
+        let p0 = &c.planes()[0];
+        assert_eq!(p0.row(0), (0, &[1u32, 2][..]));
+        assert_eq!(p0.row(1), (2, &[][..]));
+        assert_eq!(p0.row(2), (2, &[9u32][..]));
+        let p1 = &c.planes()[1];
+        assert_eq!(p1.row(0), (0, &[][..]));
+        assert_eq!(p1.row(1), (0, &[17u32][..]));
+        assert_eq!(p1.row(2), (1, &[][..]));
+        assert_eq!(c.nodes().collect::<Vec<_>>(), [1, 2, 9, 17]);
+        assert!(c.exchange().next().is_none(), "no exchange before a step");
+        c.clear();
+        assert!(c.is_empty());
+        assert_eq!(c.planes()[0].row(0), (0, &[][..]));
+    }
+
+    #[test]
+    fn pushes_out_of_order_or_out_of_range_are_refused() {
+        let dims = [4, 3, 2];
+        let refused = |cells: &[(usize, Real)]| {
+            let cells = cells.to_vec();
+            std::panic::catch_unwind(move || {
+                let mut c = SolidCells::new(dims);
+                for (idx, b) in cells {
+                    c.push(idx, b, [0.0; 3]);
+                }
+            })
+            .is_err()
+        };
+        assert!(!refused(&[(3, 0.5), (4, 0.5)]));
+        assert!(refused(&[(4, 0.5), (3, 0.5)]), "decreasing");
+        assert!(refused(&[(4, 0.5), (4, 0.5)]), "repeated");
+        assert!(refused(&[(24, 0.5)]), "outside the lattice");
+        assert!(refused(&[(3, 1.5)]), "weight above 1");
+        let mut plane = PlaneCells::new(dims, 1);
+        assert!(
+            std::panic::catch_unwind(move || plane.push(3, 0.5, [0.0; 3])).is_err(),
+            "node of another plane"
         );
-        (a, &self.idx[a..b])
     }
 }

@@ -177,16 +177,18 @@ impl Solver {
     /// `cells.exchange()` holds the momentum each gave the fluid.
     ///
     /// # Panics
-    /// If `cells` was not [finished](crate::SolidCells::finish) for this lattice.
+    /// If `cells` was made for a lattice of other dimensions.
     pub fn step_with(&mut self, cells: &mut SolidCells) {
-        assert!(
-            cells.is_ready_for(self.geometry.dims()),
-            "SolidCells::finish must be called for this lattice before a step"
+        assert_eq!(
+            cells.dims(),
+            self.geometry.dims(),
+            "the solid cells were made for another lattice"
         );
-        for e in cells.exchange.iter_mut() {
-            *e = [0.0; 3];
-        }
         self.sweep(Some(PsmView::new(cells)));
+        for p in cells.planes_mut() {
+            // SAFETY: the sweep of each plane zeroed, then wrote, all its cells' entries.
+            unsafe { p.exchange_written() };
+        }
     }
 
     fn sweep(&mut self, psm: Option<PsmView<'_>>) {
@@ -502,11 +504,10 @@ mod tests {
                 solver.initialize(initial);
                 let mut reference: Vec<[Real; Q]> =
                     (0..g.len()).map(|i| solver.populations(i)).collect();
-                let mut sc = SolidCells::new();
+                let mut sc = SolidCells::new(g.dims());
                 for &(i, b, v) in cells {
                     sc.push(i, b, v);
                 }
-                sc.finish(g.dims());
                 for step in 1..=9 {
                     if cells.is_empty() {
                         solver.step();
@@ -514,10 +515,10 @@ mod tests {
                         solver.step_with(&mut sc);
                     }
                     let ex = reference_step_psm(&g, &params, &mut reference, cells);
-                    for (k, e) in ex.iter().enumerate() {
+                    for (k, (e, got)) in ex.iter().zip(sc.exchange()).enumerate() {
                         for d in 0..3 {
                             assert!(
-                                (sc.exchange()[k][d] - e[d]).abs() < 1e-14,
+                                (got[d] - e[d]).abs() < 1e-14,
                                 "{collision:?} {isa:?} step {step} cell {k} exchange"
                             );
                         }

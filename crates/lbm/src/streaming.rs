@@ -177,22 +177,55 @@ pub(crate) struct Sweep<'a> {
     pub psm: Option<PsmView<'a>>,
 }
 
-/// The solid cells of one sweep, with the exchange written through a shared pointer.
+/// The solid cells of one sweep, each plane's exchange written through a shared
+/// pointer.
 pub(crate) struct PsmView<'a> {
     pub cells: &'a SolidCells,
-    pub exchange: *mut [Real; 3],
+    exchange: Vec<*mut [Real; 3]>,
 }
 
 impl<'a> PsmView<'a> {
-    /// Borrows `cells` for a sweep (`cells` must be finished for the lattice).
+    /// Borrows `cells` for a sweep, with room for every cell's exchange (the sweep of
+    /// each plane zeroes its cells' entries before it writes them; `Solver::step_with`
+    /// marks them written afterwards).
     pub(crate) fn new(cells: &'a mut SolidCells) -> Self {
-        let exchange = cells.exchange.as_mut_ptr();
+        let exchange = cells
+            .planes_mut()
+            .iter_mut()
+            .map(|p| p.exchange_room())
+            .collect();
         Self { cells, exchange }
     }
+
+    /// The pointers of plane `z`.
+    fn plane(&self, z: usize) -> PlanePsm {
+        let p = &self.cells.planes()[z];
+        PlanePsm {
+            weight: p.weight_ptr(),
+            velocity: p.velocity_ptr(),
+            exchange: self.exchange[z],
+        }
+    }
 }
-// SAFETY: each cell's exchange slot is written by the one thread that sweeps its plane.
+// SAFETY: each plane's exchange is written by the one thread that sweeps the plane.
 unsafe impl Send for PsmView<'_> {}
 unsafe impl Sync for PsmView<'_> {}
+
+/// The solid cells of the plane being swept (indexed by the plane's cell slots).
+#[derive(Clone, Copy)]
+struct PlanePsm {
+    weight: *const Real,
+    velocity: *const [Real; 3],
+    exchange: *mut [Real; 3],
+}
+
+impl PlanePsm {
+    const NONE: Self = Self {
+        weight: std::ptr::null(),
+        velocity: std::ptr::null(),
+        exchange: std::ptr::null_mut(),
+    };
+}
 
 /// The instruction set the vector path is compiled for.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -307,6 +340,17 @@ unsafe fn plane_kernel<const N: usize, const EVEN: bool, const FORCED: bool, con
     let base = s.f.0;
     let mut pending = PendingBundle::<N>::new();
     let mut pending_psm = PendingBundle::<N>::new();
+    let (cells, pp) = match &s.psm {
+        Some(p) => {
+            let cells = &p.cells.planes()[z];
+            let pp = p.plane(z);
+            // SAFETY: this thread alone sweeps plane z, and the exchange has room for
+            // one entry per cell of the plane (`PsmView::new`); all-zero bytes are 0.0.
+            unsafe { std::ptr::write_bytes(pp.exchange, 0, cells.len()) };
+            (Some(cells), pp)
+        }
+        None => (None, PlanePsm::NONE),
+    };
     for y in 0..ny {
         let row = y + ny * z;
         // Offsets (relative to `base`, to be added to x) of the load of f_a and of the
@@ -325,8 +369,8 @@ unsafe fn plane_kernel<const N: usize, const EVEN: bool, const FORCED: bool, con
                 store[a] = (a * n + row_to) as isize + C[a][0] as isize;
             }
         }
-        let (cov_first, cov) = match &s.psm {
-            Some(p) => p.cells.row(row),
+        let (cov_first, cov) = match cells {
+            Some(c) => c.row(y),
             None => (0, &[][..]),
         };
         let row0 = row * nx;
@@ -379,6 +423,7 @@ unsafe fn plane_kernel<const N: usize, const EVEN: bool, const FORCED: bool, con
                                 (stop + m) as isize,
                                 cov_first + ci + m,
                                 s,
+                                &pp,
                             )
                         };
                         m += N;
@@ -387,7 +432,9 @@ unsafe fn plane_kernel<const N: usize, const EVEN: bool, const FORCED: bool, con
                         pending_psm.push_bulk(&load, &store, stop + m, (cov_first + ci + m) as u32);
                         if pending_psm.len() == N {
                             // SAFETY: as for the bulk nodes.
-                            unsafe { pending_psm.flush::<EVEN, FORCED, FUSED, true>(base, n, s) };
+                            unsafe {
+                                pending_psm.flush::<EVEN, FORCED, FUSED, true>(base, n, s, &pp)
+                            };
                         }
                     }
                     ci += len;
@@ -422,21 +469,21 @@ unsafe fn plane_kernel<const N: usize, const EVEN: bool, const FORCED: bool, con
                 pending_psm.push(p);
                 if pending_psm.len() == N {
                     // SAFETY: indices come from the plan and lie inside the lattice.
-                    unsafe { pending_psm.flush::<EVEN, FORCED, FUSED, true>(base, n, s) };
+                    unsafe { pending_psm.flush::<EVEN, FORCED, FUSED, true>(base, n, s, &pp) };
                 }
             } else {
                 pending.push(p);
                 if pending.len() == N {
                     // SAFETY: indices come from the plan and lie inside the lattice.
-                    unsafe { pending.flush::<EVEN, FORCED, FUSED, false>(base, n, s) };
+                    unsafe { pending.flush::<EVEN, FORCED, FUSED, false>(base, n, s, &pp) };
                 }
             }
         }
     }
     // SAFETY: as above.
     unsafe {
-        pending.flush::<EVEN, FORCED, FUSED, false>(base, n, s);
-        pending_psm.flush::<EVEN, FORCED, FUSED, true>(base, n, s);
+        pending.flush::<EVEN, FORCED, FUSED, false>(base, n, s, &pp);
+        pending_psm.flush::<EVEN, FORCED, FUSED, true>(base, n, s, &pp);
     }
 }
 
@@ -469,7 +516,7 @@ unsafe fn bulk_range<
         pending.push_bulk(load, store, x, 0);
         if pending.len() == N {
             // SAFETY: as below.
-            unsafe { pending.flush::<EVEN, FORCED, FUSED, false>(base, n, s) };
+            unsafe { pending.flush::<EVEN, FORCED, FUSED, false>(base, n, s, &PlanePsm::NONE) };
         }
     }
     // SAFETY: bulk nodes satisfy 1 ≤ x and x + 1 < nx, so every offset stays inside its
@@ -484,7 +531,7 @@ unsafe fn bulk_range<
         pending.push_bulk(load, store, x, 0);
         if pending.len() == N {
             // SAFETY: as above.
-            unsafe { pending.flush::<EVEN, FORCED, FUSED, false>(base, n, s) };
+            unsafe { pending.flush::<EVEN, FORCED, FUSED, false>(base, n, s, &PlanePsm::NONE) };
         }
     }
 }
@@ -546,6 +593,7 @@ impl<'a, const N: usize> PendingBundle<'a, N> {
         base: *mut Real,
         n: usize,
         s: &Sweep<'_>,
+        psm: &PlanePsm,
     ) {
         if self.len == 0 {
             return;
@@ -562,9 +610,7 @@ impl<'a, const N: usize> PendingBundle<'a, N> {
                 }
             }
             let m = if PSM {
-                let psm = s.psm.as_ref().expect("PSM flush without solid cells");
-                let wp = psm.cells.weight_ptr();
-                let vp = psm.cells.velocity_ptr();
+                let (wp, vp) = (psm.weight, psm.velocity);
                 let mut b = Lanes::<N>::splat(0.0);
                 let mut v = [Lanes::<N>::splat(0.0); 3];
                 for l in 0..N {
@@ -675,8 +721,8 @@ unsafe fn bundle_psm<const N: usize, const FORCED: bool, const FUSED: bool>(
     x: isize,
     slot: usize,
     s: &Sweep<'_>,
+    psm: &PlanePsm,
 ) {
-    let psm = s.psm.as_ref().expect("PSM bundle without solid cells");
     let mut f = [Lanes::<N>::splat(0.0); Q];
     // SAFETY: the caller's bounds; all 19 loads of the bundle happen before its stores,
     // which go to the same set of locations (module documentation).
@@ -684,8 +730,8 @@ unsafe fn bundle_psm<const N: usize, const FORCED: bool, const FUSED: bool>(
         for a in 0..Q {
             f[a] = Lanes::load(base.offset(load[a] + x));
         }
-        let b = Lanes::<N>::load(psm.cells.weight_ptr().add(slot));
-        let vp = psm.cells.velocity_ptr().add(slot);
+        let b = Lanes::<N>::load(psm.weight.add(slot));
+        let vp = psm.velocity.add(slot);
         let mut v = [Lanes::<N>::splat(0.0); 3];
         for l in 0..N {
             let vl = *vp.add(l);
