@@ -156,15 +156,18 @@ fn main() {
         cells / ts / 1e6,
         ts / tp
     );
+    let covered_cells = coupler.cells().len() as f64;
     println!(
-        "solid-fraction update {:8.2} ms  {:6.2} µs per particle",
+        "solid-fraction update {:8.2} ms  {:6.2} µs per particle  {:5.1} ns per covered cell",
         1e3 * tm,
-        1e6 * tm / p.len() as f64
+        1e6 * tm / p.len() as f64,
+        1e9 * tm / covered_cells
     );
     println!(
-        "force reduction       {:8.3} ms  {:6.2} µs per particle",
+        "force reduction       {:8.3} ms  {:6.2} µs per particle  {:5.1} ns per covered cell",
         1e3 * tr,
-        1e6 * tr / p.len() as f64
+        1e6 * tr / p.len() as f64,
+        1e9 * tr / covered_cells
     );
     println!(
         "whole coupled step    {:8.2} ms  ratio to plain {:.2} (goal ≤ 1.5)",
