@@ -61,9 +61,8 @@ impl Default for CouplerParams {
 struct Slot {
     /// Index in the particle arrays.
     particle: u32,
-    /// Centre and radius (lattice units).
+    /// Centre (lattice units).
     c: [f64; 3],
-    r: f64,
     sampler: Sampler,
     /// Velocity and `ω Δt` (lattice units): the surface velocity at arm `a` is
     /// `u + w × a`.
@@ -140,28 +139,24 @@ impl Plane {
         self.shared_end.clear();
         self.pieces.clear();
         for (slot, (&(_, k), s)) in self.bin.iter().zip(&self.slots).enumerate() {
-            let (c, r) = (s.c, s.r);
-            // A cell can be covered only if its nearest point lies within r + ½ of the
-            // centre (a sampled leaf's centre is within r + h/2 of it); `gap(δ)` is
-            // that nearest distance along one axis.
-            let bound = (r + 0.5) * (r + 0.5);
-            let gap = |d: f64| (d.abs() - 0.5).max(0.0);
+            let c = s.c;
+            // A cell can be covered only if its centre lies within the sampler's reach.
+            let reach2 = s.sampler.reach2();
             let dz = k as f64 - c[2];
-            let sz = gap(dz) * gap(dz);
-            if sz >= bound {
+            if dz * dz >= reach2 {
                 continue;
             }
-            let ry = 0.5 + (bound - sz).sqrt();
+            let ry = (reach2 - dz * dz).sqrt();
             for j in (c[1] - ry).ceil() as i64..=(c[1] + ry).floor() as i64 {
                 let Some(jy) = wrap(j, dims[1], cx.periodic[1]) else {
                     continue;
                 };
                 let dy = j as f64 - c[1];
-                let syz = sz + gap(dy) * gap(dy);
-                if syz >= bound {
+                let syz = dz * dz + dy * dy;
+                if syz >= reach2 {
                     continue;
                 }
-                let rx = 0.5 + (bound - syz).sqrt();
+                let rx = (reach2 - syz).sqrt();
                 let (lo, hi) = ((c[0] - rx).ceil() as i64, (c[0] + rx).floor() as i64);
                 let base = dims[0] * (jy + dims[1] * kz as i64);
                 let mut push = |lo: i64, hi: i64, shift: i64| {
@@ -242,8 +237,8 @@ impl Plane {
                 let q = self.pieces[g];
                 let s = &self.slots[q.slot as usize];
                 let (first, last) = (base + q.lo, base + q.hi);
-                // The cells wholly inside (centre within r − √3/2) need no sampling: the
-                // nodes idx with |idx + x0 − cx| ≤ w, clipped to the piece.
+                // The cells wholly inside need no sampling: the nodes idx with
+                // |idx + x0 − cx| ≤ w, clipped to the piece.
                 let w2 = s.sampler.inside2() - q.dy * q.dy - q.dz * q.dz;
                 let (a, b) = if w2 > 0.0 {
                     let w = w2.sqrt();
@@ -508,12 +503,10 @@ impl Coupler {
                     let p = p as usize;
                     let c = lattice_position(&particles.position[p], origin, dx);
                     let (u, w) = (particles.velocity[p], particles.angular_velocity[p]);
-                    let r = particles.radius[p] / dx;
                     plane.slots.push(Slot {
                         particle: p as u32,
                         c,
-                        r,
-                        sampler: Sampler::new(r, depth),
+                        sampler: Sampler::new(particles.radius[p] / dx, depth),
                         u: [0, 1, 2].map(|d| u[d] * dt / dx),
                         w: [0, 1, 2].map(|d| w[d] * dt),
                     });

@@ -1,8 +1,9 @@
 //! Solid fraction of a lattice cell covered by a sphere (PHYSICS.md §4).
 //!
-//! Adaptive sub-cell sampling: a cell (or sub-cell) entirely inside the sphere counts 1,
-//! entirely outside 0 (tested with the half-diagonal `√3 h/2`); one the surface cuts is
-//! split into 8 octants, down to `depth` levels. At the last level the surface is taken
+//! Adaptive sub-cell sampling: a cell (or sub-cell) the surface cuts is split into 8
+//! octants, down to `depth` levels, and its share is the mean of its leaves' ramps (below).
+//! A (sub-)cell whose centre is so far outside or inside that every one of its leaves'
+//! ramps is 0, or 1, counts 0 or 1 without being split — the same value, found sooner. At the last level the surface is taken
 //! as a plane normal to the radius through the sub-cell, and the covered share is the
 //! linear ramp `clamp(½ + (r − d)/h, 0, 1)` of the centre distance `d` — exact for a
 //! plane parallel to a cell face, and continuous in the sphere's position, so the
@@ -41,18 +42,25 @@ impl Sampler {
         let depth = depth.min(5);
         let (mut outer2, mut inner2, mut rho) = ([0.0; 6], [0.0; 6], [0.0; 6]);
         let mut h = 1.0;
-        for l in 0..=depth as usize {
-            let reach = HALF_DIAGONAL * h;
-            outer2[l] = (r + reach) * (r + reach);
-            inner2[l] = if r > reach {
-                (r - reach) * (r - reach)
-            } else {
-                -1.0
-            };
+        for r_l in rho.iter_mut().take(depth as usize + 1) {
             // Radius of the ramp corrected for curvature: the ramp of radius ρ covers
             // (4π/3)(ρ³ + ρ h²/4), which equals the sphere's volume for
             // ρ = r − h²/(12 r).
-            rho[l] = r - h * h / (12.0 * r);
+            *r_l = r - h * h / (12.0 * r);
+            h *= 0.5;
+        }
+        // A leaf (side h_D) ramps to 0 beyond ρ_D + h_D/2 and to 1 within ρ_D − h_D/2;
+        // the leaves of a level-l cell lie within √3/2 (h_l − h_D) of its centre. So a
+        // level-l cell is wholly outside (0) or inside (1) beyond these radii, with a
+        // margin for the rounding of the distance.
+        let h_leaf = 0.5f64.powi(depth as i32);
+        let margin = 1e-9 * (1.0 + r);
+        let mut h = 1.0;
+        for l in 0..=depth as usize {
+            let spread = HALF_DIAGONAL * (h - h_leaf) + 0.5 * h_leaf + margin;
+            let (outer, inner) = (rho[depth as usize] + spread, rho[depth as usize] - spread);
+            outer2[l] = outer * outer;
+            inner2[l] = if inner > 0.0 { inner * inner } else { -1.0 };
             h *= 0.5;
         }
         Self {
@@ -63,8 +71,14 @@ impl Sampler {
         }
     }
 
-    /// `(r − √3/2)²`: a unit cell whose centre lies within it is wholly inside (negative
-    /// if none is).
+    /// Squared distance from the centre beyond which a unit cell's centre lies in an
+    /// uncovered cell.
+    pub fn reach2(&self) -> f64 {
+        self.outer2[0]
+    }
+
+    /// Squared distance from the centre within which a unit cell's centre lies in a
+    /// wholly covered cell (negative if there is none).
     pub fn inside2(&self) -> f64 {
         self.inner2[0]
     }
@@ -175,6 +189,56 @@ mod tests {
             eprintln!("r {r}: {errors:?}");
             assert!(errors[2] < 2e-3, "r {r}: {errors:?}");
             assert!(errors[3] < errors[0], "r {r}: {errors:?}");
+        }
+    }
+
+    /// The mean of the ramps of all 8^depth leaves of the unit cell at `c`, one by one.
+    fn mean_of_leaf_ramps(c: [f64; 3], r: f64, depth: u32) -> f64 {
+        let n = 1usize << depth;
+        let h = 1.0 / n as f64;
+        let rho = r - h * h / (12.0 * r);
+        let mut sum = 0.0;
+        for i in 0..n {
+            for j in 0..n {
+                for k in 0..n {
+                    let at = |m: usize, c: f64| c - 0.5 + (m as f64 + 0.5) * h;
+                    let (x, y, z) = (at(i, c[0]), at(j, c[1]), at(k, c[2]));
+                    let d = (x * x + y * y + z * z).sqrt();
+                    sum += (0.5 + (rho - d) / h).clamp(0.0, 1.0);
+                }
+            }
+        }
+        sum / (n * n * n) as f64
+    }
+
+    #[test]
+    fn the_sampled_fraction_is_the_mean_of_the_leaf_ramps() {
+        // The early decisions (wholly inside or outside) must not change the value: the
+        // sampler against every leaf evaluated, at random cells around the surface.
+        let mut seed = 5u64;
+        let mut rnd = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for depth in 0..=3 {
+            for r in [0.7, 3.0, 4.7] {
+                let s = Sampler::new(r, depth);
+                for _ in 0..3000 {
+                    let c = [0, 1, 2].map(|_| (2.0 * r + 3.0) * (rnd() - 0.5));
+                    let (got, want) = (s.fraction(c), mean_of_leaf_ramps(c, r, depth));
+                    assert!(
+                        (got - want).abs() < 1e-14,
+                        "depth {depth}, r {r}, cell {c:?}: {got} vs {want}"
+                    );
+                    // Whatever the sampler leaves out of its reach is uncovered.
+                    let d2 = c[0] * c[0] + c[1] * c[1] + c[2] * c[2];
+                    if d2 >= s.reach2() {
+                        assert_eq!(want, 0.0, "depth {depth}, r {r}, cell {c:?}");
+                    }
+                }
+            }
         }
     }
 
