@@ -59,8 +59,6 @@ impl Default for CouplerParams {
 /// A particle of a plane's bin, with the constants its cells need.
 #[derive(Clone, Copy, Debug)]
 struct Slot {
-    /// Index in the particle arrays.
-    particle: u32,
     /// Centre (lattice units).
     c: [f64; 3],
     sampler: Sampler,
@@ -106,7 +104,7 @@ struct Plane {
     row_count: Vec<u32>,
     /// Per covered cell (in the order of the lattice's plane cells): its solid fraction
     /// `γ` (capped at 1), and its owner — the index of the one piece that covers it, or
-    /// `SHARED | k` for the `k`-th shared cell, whose shares `(piece, γ_i)` are
+    /// `SHARED | k` for the `k`-th shared cell, whose shares `(piece, γ_i / Σ γ)` are
     /// `shared[shared_end[k − 1] .. shared_end[k]]`.
     cover: Vec<(f64, u32)>,
     shared: Vec<(u32, f64)>,
@@ -336,8 +334,10 @@ impl Plane {
                         v[d] += entry.2 * vs[d];
                     }
                     sum += entry.2;
-                    self.shared.push((entry.1, entry.2));
                 }
+                let inv = 1.0 / sum;
+                self.shared
+                    .extend(e[k..end].iter().map(|entry| (entry.1, entry.2 * inv)));
                 let gamma = sum.min(1.0);
                 out.push(
                     idx as usize,
@@ -378,11 +378,8 @@ impl Plane {
                 } else {
                     self.shared_end[k - 1] as usize
                 };
-                let shares = &self.shared[start..self.shared_end[k] as usize];
-                let inv = 1.0 / shares.iter().map(|s| s.1).sum::<f64>();
-                for &(q, gamma) in shares {
-                    let s = -gamma * inv;
-                    add(q, idx, ex.map(|x| x * s));
+                for &(q, share) in &self.shared[start..self.shared_end[k] as usize] {
+                    add(q, idx, ex.map(|x| x * -share));
                 }
             }
         }
@@ -504,7 +501,6 @@ impl Coupler {
                     let c = lattice_position(&particles.position[p], origin, dx);
                     let (u, w) = (particles.velocity[p], particles.angular_velocity[p]);
                     plane.slots.push(Slot {
-                        particle: p as u32,
                         c,
                         sampler: Sampler::new(particles.radius[p] / dx, depth),
                         u: [0, 1, 2].map(|d| u[d] * dt / dx),
@@ -530,9 +526,9 @@ impl Coupler {
         torque.clear();
         torque.resize(n, Vec3::zeros());
         for plane in &self.planes {
-            for (s, (f, t)) in plane.slots.iter().zip(&plane.partial) {
-                force[s.particle as usize] += f;
-                torque[s.particle as usize] += t;
+            for (&(p, _), (f, t)) in plane.bin.iter().zip(&plane.partial) {
+                force[p as usize] += f;
+                torque[p as usize] += t;
             }
         }
         let fs = self.units.force_to_si(1.0);

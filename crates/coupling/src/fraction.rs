@@ -1,9 +1,10 @@
 //! Solid fraction of a lattice cell covered by a sphere (PHYSICS.md §4).
 //!
 //! Adaptive sub-cell sampling: a cell (or sub-cell) the surface cuts is split into 8
-//! octants, down to `depth` levels, and its share is the mean of its leaves' ramps (below).
-//! A (sub-)cell whose centre is so far outside or inside that every one of its leaves'
-//! ramps is 0, or 1, counts 0 or 1 without being split — the same value, found sooner. At the last level the surface is taken
+//! octants, down to `depth` levels, and its share is the mean of its leaves' ramps
+//! (below). A (sub-)cell whose centre is so far outside or inside that every one of its
+//! leaves' ramps is 0, or 1, counts 0 or 1 without being split — the same value, found
+//! sooner. At the last level the surface is taken
 //! as a plane normal to the radius through the sub-cell, and the covered share is the
 //! linear ramp `clamp(½ + (r − d)/h, 0, 1)` of the centre distance `d` — exact for a
 //! plane parallel to a cell face, and continuous in the sphere's position, so the
@@ -41,24 +42,21 @@ impl Sampler {
     pub fn new(r: f64, depth: u32) -> Self {
         let depth = depth.min(5);
         let (mut outer2, mut inner2, mut rho) = ([0.0; 6], [0.0; 6], [0.0; 6]);
-        let mut h = 1.0;
-        for r_l in rho.iter_mut().take(depth as usize + 1) {
-            // Radius of the ramp corrected for curvature: the ramp of radius ρ covers
-            // (4π/3)(ρ³ + ρ h²/4), which equals the sphere's volume for
-            // ρ = r − h²/(12 r).
-            *r_l = r - h * h / (12.0 * r);
-            h *= 0.5;
-        }
+        // Radius of the ramp corrected for curvature: the ramp of radius ρ covers
+        // (4π/3)(ρ³ + ρ h²/4), which equals the sphere's volume for ρ = r − h²/(12 r).
+        let ramp_radius = |h: f64| r - h * h / (12.0 * r);
         // A leaf (side h_D) ramps to 0 beyond ρ_D + h_D/2 and to 1 within ρ_D − h_D/2;
         // the leaves of a level-l cell lie within √3/2 (h_l − h_D) of its centre. So a
         // level-l cell is wholly outside (0) or inside (1) beyond these radii, with a
         // margin for the rounding of the distance.
         let h_leaf = 0.5f64.powi(depth as i32);
+        let rho_leaf = ramp_radius(h_leaf);
         let margin = 1e-9 * (1.0 + r);
         let mut h = 1.0;
         for l in 0..=depth as usize {
+            rho[l] = ramp_radius(h);
             let spread = HALF_DIAGONAL * (h - h_leaf) + 0.5 * h_leaf + margin;
-            let (outer, inner) = (rho[depth as usize] + spread, rho[depth as usize] - spread);
+            let (outer, inner) = (rho_leaf + spread, rho_leaf - spread);
             outer2[l] = outer * outer;
             inner2[l] = if inner > 0.0 { inner * inner } else { -1.0 };
             h *= 0.5;
@@ -130,9 +128,9 @@ impl Sampler {
 
     /// The mean of the 8 leaves (level `l`, side `h`, centres `c ± q`) of a cell: the
     /// same values as [`Sampler::level`] on each, without its branches — the clamped
-    /// ramp is already 0 beyond `r + √3 h/2` and 1 within `r − √3 h/2` (the
-    /// curvature correction moves its radius by `h²/12r` only) — so that the 8 roots go
-    /// through in vectors. The squares are shared between the octants, and dividing by
+    /// ramp is already 0 and 1 where `level` decides outside and inside (at the last
+    /// level those bounds are the ramp's own ends) — so that the 8 roots go through in
+    /// vectors. The squares are shared between the octants, and dividing by
     /// the power of two `h` is exact as a product.
     #[inline(always)]
     fn leaves(&self, c: [f64; 3], l: usize, q: f64, h: f64) -> f64 {

@@ -24,7 +24,7 @@ use crate::collision::{Pops, Rates, collide, collide_psm};
 use crate::geometry::Geometry;
 use crate::lanes::Lanes;
 use crate::lattice::{C, OPP, Q};
-use crate::psm::SolidCells;
+use crate::psm::{PlaneCells, SolidCells};
 
 /// A node that needs the general (scalar) path: next to a non-fluid node or on the
 /// periodic seam of x.
@@ -197,14 +197,15 @@ impl<'a> PsmView<'a> {
         Self { cells, exchange }
     }
 
-    /// The pointers of plane `z`.
-    fn plane(&self, z: usize) -> PlanePsm {
+    /// The cells of plane `z` and their pointers.
+    fn plane(&self, z: usize) -> (&PlaneCells, PlanePsm) {
         let p = &self.cells.planes()[z];
-        PlanePsm {
+        let pointers = PlanePsm {
             weight: p.weight_ptr(),
             velocity: p.velocity_ptr(),
             exchange: self.exchange[z],
-        }
+        };
+        (p, pointers)
     }
 }
 // SAFETY: each plane's exchange is written by the one thread that sweeps the plane.
@@ -342,8 +343,7 @@ unsafe fn plane_kernel<const N: usize, const EVEN: bool, const FORCED: bool, con
     let mut pending_psm = PendingBundle::<N>::new();
     let (cells, pp) = match &s.psm {
         Some(p) => {
-            let cells = &p.cells.planes()[z];
-            let pp = p.plane(z);
+            let (cells, pp) = p.plane(z);
             // SAFETY: this thread alone sweeps plane z, and the exchange has room for
             // one entry per cell of the plane (`PsmView::new`); all-zero bytes are 0.0.
             unsafe { std::ptr::write_bytes(pp.exchange, 0, cells.len()) };
