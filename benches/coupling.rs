@@ -9,8 +9,8 @@
 //! Environment: `LBDEM_BENCH_REPS=5`, `LBDEM_BENCH_STEPS=20`, `LBDEM_BENCH_THREADS=2`,
 //! `LBDEM_BENCH_DEPTH` (sub-cell sampling depth; the default of `CouplerParams`),
 //! `LBDEM_BENCH_SPHERES=400` (305 cover 10% of the cells);
-//! `LBDEM_BENCH_MAP_ONLY=1` first times the solid-fraction update alone, `STEPS × REPS`
-//! times (for profiling it, e.g. under callgrind).
+//! `LBDEM_BENCH_MAP_ONLY=1` times the solid-fraction update alone, `STEPS × REPS`
+//! times, and stops (for profiling it, e.g. under callgrind or perf).
 
 use std::sync::Arc;
 use std::time::Instant;
@@ -104,6 +104,7 @@ fn main() {
             "map alone {:.2} ms",
             1e3 * t0.elapsed().as_secs_f64() / (steps * reps) as f64
         );
+        return;
     }
     let (mut plain, mut swept, mut mapped, mut reduced, mut whole) =
         (vec![], vec![], vec![], vec![], vec![]);

@@ -86,57 +86,62 @@ impl Sampler {
     /// surface cuts go to the (recursive, out-of-line) sampling.
     #[inline(always)]
     pub fn fraction(&self, c: [f64; 3]) -> f64 {
-        self.level(c, 0, 1.0)
+        self.level(c[0], c[1], c[2], 0)
     }
 
-    /// Share of the (sub-)cell of side `h` at level `l` centred at `c`: wholly inside or
-    /// outside decided here, inline; a cut one refined by [`Sampler::cut`].
+    /// Share of the (sub-)cell at level `l` (side `2^−l`) centred at `(x, y, z)`:
+    /// wholly inside or outside decided here, inline; a cut one refined by
+    /// [`Sampler::cut`].
     #[inline(always)]
-    fn level(&self, c: [f64; 3], l: usize, h: f64) -> f64 {
-        let d2 = c[0] * c[0] + c[1] * c[1] + c[2] * c[2];
+    fn level(&self, x: f64, y: f64, z: f64, l: usize) -> f64 {
+        let d2 = x * x + y * y + z * z;
         if d2 >= self.outer2[l] {
             0.0
         } else if d2 <= self.inner2[l] {
             1.0
         } else {
-            self.cut(c, d2, l, h)
+            self.cut(x, y, z, d2, l)
         }
     }
 
     /// A (sub-)cell the surface cuts, `d2` its centre's squared distance: the ramp at
     /// the last level, else the mean of its 8 octants (out of line, so that the
-    /// inside/outside tests stay small where they are inlined).
+    /// inside/outside tests stay small where they are inlined). The centre comes in
+    /// registers, not as an array in memory: the caller's three stores would not
+    /// forward to the wider loads of the octants' arithmetic.
     #[inline(never)]
-    fn cut(&self, c: [f64; 3], d2: f64, l: usize, h: f64) -> f64 {
+    fn cut(&self, x: f64, y: f64, z: f64, d2: f64, l: usize) -> f64 {
+        // Level l has side h = 2^−l: 1/h is exact, and so is the product by it.
+        let inv_h = (1u64 << l) as f64;
         if l == self.depth as usize {
-            return (0.5 + (self.rho[l] - d2.sqrt()) / h).clamp(0.0, 1.0);
+            return (0.5 + (self.rho[l] - d2.sqrt()) * inv_h).clamp(0.0, 1.0);
         }
-        let q = 0.25 * h;
+        let q = 0.25 / inv_h;
         if l + 1 == self.depth as usize {
-            return self.leaves(c, l + 1, q, 0.5 * h);
+            return self.leaves(x, y, z, l + 1, q);
         }
         let mut sum = 0.0;
         for sx in [-q, q] {
             for sy in [-q, q] {
                 for sz in [-q, q] {
-                    sum += self.level([c[0] + sx, c[1] + sy, c[2] + sz], l + 1, 0.5 * h);
+                    sum += self.level(x + sx, y + sy, z + sz, l + 1);
                 }
             }
         }
         0.125 * sum
     }
 
-    /// The mean of the 8 leaves (level `l`, side `h`, centres `c ± q`) of a cell: the
+    /// The mean of the 8 leaves (level `l`, centres `(x, y, z) ± q`) of a cell: the
     /// same values as [`Sampler::level`] on each, without its branches — the clamped
     /// ramp is already 0 and 1 where `level` decides outside and inside (at the last
     /// level those bounds are the ramp's own ends) — so that the 8 roots go through in
     /// vectors. The squares are shared between the octants, and dividing by
     /// the power of two `h` is exact as a product.
     #[inline(always)]
-    fn leaves(&self, c: [f64; 3], l: usize, q: f64, h: f64) -> f64 {
+    fn leaves(&self, x: f64, y: f64, z: f64, l: usize, q: f64) -> f64 {
         let sq = |a: f64| [(a - q) * (a - q), (a + q) * (a + q)];
-        let (xs, ys, zs) = (sq(c[0]), sq(c[1]), sq(c[2]));
-        let (rho, inv_h) = (self.rho[l], 1.0 / h);
+        let (xs, ys, zs) = (sq(x), sq(y), sq(z));
+        let (rho, inv_h) = (self.rho[l], (1u64 << l) as f64);
         let mut v = [0.0; 8];
         for (k, out) in v.iter_mut().enumerate() {
             let d2 = xs[k >> 2] + ys[(k >> 1) & 1] + zs[k & 1];
