@@ -2,9 +2,11 @@
 //! (TRT, τ = 0.8) with 400 moving spheres of 10 cells diameter covering ~10% of the
 //! cells. Per lattice step: the plain sweep (`Solver::step`), the coupled sweep
 //! (`Solver::step_with` on the covered cells), the solid-fraction update
-//! (`Coupler::map`) and the force reduction (`Coupler::forces`), and the whole coupled
-//! step against the plain one — medians of the repetitions, measured in the same run
-//! (the machine is shared: read the ratio, not lone timings).
+//! (`Coupler::map`) and the force reduction (`Coupler::forces`), each timed alone and
+//! the three in turn; and the whole coupled step as the cases run it (`Coupler::step`:
+//! the three in one pass over the planes) against the plain one — medians of the
+//! repetitions, measured in the same run (the machine is shared: read the ratio, not
+//! lone timings).
 //!
 //! Environment: `LBDEM_BENCH_REPS=5`, `LBDEM_BENCH_STEPS=20`, `LBDEM_BENCH_THREADS=2`,
 //! `LBDEM_BENCH_DEPTH` (sub-cell sampling depth; the default of `CouplerParams`),
@@ -106,8 +108,8 @@ fn main() {
         );
         return;
     }
-    let (mut plain, mut swept, mut mapped, mut reduced, mut whole) =
-        (vec![], vec![], vec![], vec![], vec![]);
+    let (mut plain, mut swept, mut mapped, mut reduced, mut parts, mut whole) =
+        (vec![], vec![], vec![], vec![], vec![], vec![]);
     solver.run(4);
     for _ in 0..reps {
         let t0 = Instant::now();
@@ -134,17 +136,29 @@ fn main() {
             ts += (c - b).as_secs_f64();
             tr += (d - c).as_secs_f64();
         }
-        whole.push(t_all.elapsed().as_secs_f64() / steps as f64);
+        parts.push(t_all.elapsed().as_secs_f64() / steps as f64);
         mapped.push(tm / steps as f64);
         swept.push(ts / steps as f64);
         reduced.push(tr / steps as f64);
+
+        // The coupled step as the cases run it: the three in one pass over the planes.
+        let t_all = Instant::now();
+        for _ in 0..steps {
+            for i in 0..p.len() {
+                let v = p.velocity[i];
+                p.position[i] += v;
+            }
+            coupler.step(&mut solver, &p, p.len(), &mut f, &mut t);
+        }
+        whole.push(t_all.elapsed().as_secs_f64() / steps as f64);
     }
     let cells = (n * n * n) as f64;
-    let (tp, ts, tm, tr, tw) = (
+    let (tp, ts, tm, tr, tq, tw) = (
         median(plain),
         median(swept),
         median(mapped),
         median(reduced),
+        median(parts),
         median(whole),
     );
     println!(
@@ -172,7 +186,12 @@ fn main() {
         1e9 * tr / covered_cells
     );
     println!(
-        "whole coupled step    {:8.2} ms  ratio to plain {:.2} (goal ≤ 1.5)",
+        "the three in turn     {:8.2} ms  ratio to plain {:.2}",
+        1e3 * tq,
+        tq / tp
+    );
+    println!(
+        "whole coupled step    {:8.2} ms  ratio to plain {:.2} (goal ≤ 1.5; Coupler::step, one pass)",
         1e3 * tw,
         tw / tp
     );

@@ -2,7 +2,7 @@
 
 use dem::Particles;
 use dem::math::Vec3;
-use lbm::{PlaneCells, SolidCells};
+use lbm::{PlaneCells, SolidCells, Solver};
 use rayon::prelude::*;
 
 use crate::fraction::Sampler;
@@ -165,6 +165,35 @@ struct MapContext {
     point: SurfacePoint,
 }
 
+/// Covering a plane: the particles, and the constants of the mapping.
+struct Fill<'a> {
+    particles: &'a Particles,
+    units: Units,
+    origin: [f64; 3],
+    depth: u32,
+    context: MapContext,
+}
+
+impl Fill<'_> {
+    /// Covers plane `kz` with the particles of its bin into `out`.
+    fn plane(&self, kz: usize, plane: &mut Plane, out: &mut PlaneCells) {
+        let (p, dx, dt) = (self.particles, self.units.dx, self.units.dt);
+        plane.slots.clear();
+        for &(i, _) in &plane.bin {
+            let i = i as usize;
+            let c = lattice_position(&p.position[i], self.origin, dx);
+            let (u, w) = (p.velocity[i], p.angular_velocity[i]);
+            plane.slots.push(Slot {
+                c,
+                sampler: Sampler::new(p.radius[i] / dx, self.depth),
+                u: [0, 1, 2].map(|d| u[d] * dt / dx),
+                w: [0, 1, 2].map(|d| w[d] * dt),
+            });
+        }
+        plane.map(kz, out, &self.context);
+    }
+}
+
 impl Plane {
     /// Covers plane `kz` with the particles of its bin into `out` (the lattice's cells
     /// of the plane): each particle's x-interval on each row; then row by row in x
@@ -187,7 +216,7 @@ impl Plane {
                 continue;
             }
             let ry = (reach2 - dz * dz).sqrt();
-            for j in (c[1] - ry).ceil() as i64..=(c[1] + ry).floor() as i64 {
+            for j in ceil_i64(c[1] - ry)..=floor_i64(c[1] + ry) {
                 let Some(jy) = wrap(j, dims[1], cx.periodic[1]) else {
                     continue;
                 };
@@ -197,7 +226,7 @@ impl Plane {
                     continue;
                 }
                 let rx = (reach2 - syz).sqrt();
-                let (lo, hi) = ((c[0] - rx).ceil() as i64, (c[0] + rx).floor() as i64);
+                let (lo, hi) = (ceil_i64(c[0] - rx), floor_i64(c[0] + rx));
                 let base = dims[0] * (jy + dims[1] * kz as i64);
                 let mut push = |lo: i64, hi: i64, shift: i64| {
                     if lo <= hi {
@@ -216,7 +245,10 @@ impl Plane {
                     // Pieces of [lo, hi] in each period, in lattice coordinates.
                     let mut a = lo;
                     while a <= hi {
-                        let shift = a.div_euclid(dims[0]) * dims[0];
+                        let shift = match a {
+                            a if (0..dims[0]).contains(&a) => 0,
+                            a => a.div_euclid(dims[0]) * dims[0],
+                        };
                         let b = hi.min(shift + dims[0] - 1);
                         push(a - shift, b - shift, shift);
                         a = b + 1;
@@ -282,8 +314,8 @@ impl Plane {
                 let w2 = s.sampler.inside2() - q.dy * q.dy - q.dz * q.dz;
                 let (a, b) = if w2 > 0.0 {
                     let w = w2.sqrt();
-                    let a = ((s.c[0] - w).ceil() as i64 - q.x0).max(first as i64);
-                    let b = ((s.c[0] + w).floor() as i64 - q.x0).min(last as i64);
+                    let a = (ceil_i64(s.c[0] - w) - q.x0).max(first as i64);
+                    let b = (floor_i64(s.c[0] + w) - q.x0).min(last as i64);
                     if a <= b {
                         (a as u32, b as u32 + 1)
                     } else {
@@ -551,51 +583,12 @@ impl Coupler {
     /// particle's share `γ_i / Σ γ`), the weight `B`, and the share-weighted surface
     /// velocity `v_p + ω_p × (x − x_p)`.
     pub fn map(&mut self, particles: &Particles) {
-        let dims = self.dims.map(|n| n as i64);
-        let dx = self.units.dx;
-        let depth = self.params.depth;
-        let origin = self.params.origin;
-        let dt = self.units.dt;
-        // Particles by the planes they overlap (|z − c| < r + 1 bounds every covered
-        // cell, see `Plane::map`), in index order.
-        for plane in &mut self.planes {
-            plane.bin.clear();
-        }
-        for p in 0..particles.len() {
-            let c = lattice_position(&particles.position[p], origin, dx);
-            let r = particles.radius[p] / dx;
-            for k in (c[2] - r - 1.0).ceil() as i64..=(c[2] + r + 1.0).floor() as i64 {
-                if let Some(kz) = wrap(k, dims[2], self.params.periodic[2]) {
-                    self.planes[kz as usize].bin.push((p as u32, k));
-                }
-            }
-        }
-        let context = MapContext {
-            dims,
-            periodic: self.params.periodic,
-            tau: self.tau,
-            weighting: self.params.weighting,
-            point: self.params.surface_point,
-        };
+        let fill = self.bin(particles);
         self.planes
             .par_iter_mut()
             .zip(self.cells.planes_mut())
             .enumerate()
-            .for_each(|(kz, (plane, out))| {
-                plane.slots.clear();
-                for &(p, _) in &plane.bin {
-                    let p = p as usize;
-                    let c = lattice_position(&particles.position[p], origin, dx);
-                    let (u, w) = (particles.velocity[p], particles.angular_velocity[p]);
-                    plane.slots.push(Slot {
-                        c,
-                        sampler: Sampler::new(particles.radius[p] / dx, depth),
-                        u: [0, 1, 2].map(|d| u[d] * dt / dx),
-                        w: [0, 1, 2].map(|d| w[d] * dt),
-                    });
-                }
-                plane.map(kz, out, &context);
-            });
+            .for_each(|(kz, (plane, out))| fill.plane(kz, plane, out));
     }
 
     /// Hydrodynamic force and torque on each of `n` particles (SI) from the exchange of
@@ -610,6 +603,69 @@ impl Coupler {
             .par_iter_mut()
             .zip(self.cells.planes())
             .for_each(|(plane, cells)| plane.forces(cells, point));
+        self.reduce(n, force, torque);
+    }
+
+    /// One lattice step coupled with `particles`: [`Coupler::map`], then
+    /// [`lbm::Solver::step_with`] on the cells, then [`Coupler::forces`] of the
+    /// first `n` particles — the same values, bit for bit — in one parallel pass over
+    /// the planes, each plane covered just before it is swept and its force reduced
+    /// just after, while its cells are in cache.
+    pub fn step(
+        &mut self,
+        solver: &mut Solver,
+        particles: &Particles,
+        n: usize,
+        force: &mut Vec<Vec3>,
+        torque: &mut Vec<Vec3>,
+    ) {
+        let fill = self.bin(particles);
+        let point = self.params.surface_point;
+        solver.step_with_planes(
+            &mut self.cells,
+            &mut self.planes,
+            |kz, plane, out| fill.plane(kz, plane, out),
+            |_, plane, cells| plane.forces(cells, point),
+        );
+        self.reduce(n, force, torque);
+    }
+
+    /// Bins the particles by the planes they overlap (|z − c| < r + 1 bounds every
+    /// covered cell, see `Plane::map`), in index order; returns what covering a plane
+    /// needs.
+    fn bin<'a>(&mut self, particles: &'a Particles) -> Fill<'a> {
+        let dims = self.dims.map(|n| n as i64);
+        let (dx, origin) = (self.units.dx, self.params.origin);
+        for plane in &mut self.planes {
+            plane.bin.clear();
+        }
+        for p in 0..particles.len() {
+            let c = lattice_position(&particles.position[p], origin, dx);
+            let r = particles.radius[p] / dx;
+            for k in ceil_i64(c[2] - r - 1.0)..=floor_i64(c[2] + r + 1.0) {
+                if let Some(kz) = wrap(k, dims[2], self.params.periodic[2]) {
+                    self.planes[kz as usize].bin.push((p as u32, k));
+                }
+            }
+        }
+        Fill {
+            particles,
+            units: self.units,
+            origin,
+            depth: self.params.depth,
+            context: MapContext {
+                dims,
+                periodic: self.params.periodic,
+                tau: self.tau,
+                weighting: self.params.weighting,
+                point: self.params.surface_point,
+            },
+        }
+    }
+
+    /// Sums the planes' partial forces and torques per particle, planes in order, and
+    /// converts them to SI.
+    fn reduce(&self, n: usize, force: &mut Vec<Vec3>, torque: &mut Vec<Vec3>) {
         force.clear();
         force.resize(n, Vec3::zeros());
         torque.clear();
@@ -651,19 +707,58 @@ fn lattice_position(x: &Vec3, origin: [f64; 3], dx: f64) -> [f64; 3] {
 
 /// Index `i` on an axis of `n` nodes: wrapped if periodic, `None` outside otherwise.
 fn wrap(i: i64, n: i64, periodic: bool) -> Option<i64> {
-    if periodic {
-        Some(i.rem_euclid(n))
-    } else if (0..n).contains(&i) {
+    if (0..n).contains(&i) {
         Some(i)
+    } else if periodic {
+        Some(i.rem_euclid(n))
     } else {
         None
     }
+}
+
+/// `⌈x⌉` as an integer, for |x| < 2⁶³ (NaN gives 0, as `x.ceil() as i64` does) —
+/// by the integer conversion instead of a call to `ceil` on processors whose baseline
+/// lacks a rounding instruction.
+#[inline(always)]
+fn ceil_i64(x: f64) -> i64 {
+    let t = x as i64;
+    t + ((t as f64) < x) as i64
+}
+
+/// `⌊x⌋` as an integer, as [`ceil_i64`].
+#[inline(always)]
+fn floor_i64(x: f64) -> i64 {
+    let t = x as i64;
+    t - ((t as f64) > x) as i64
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::fraction::cell_fraction;
+
+    #[test]
+    fn integer_ceil_and_floor_agree_with_the_library() {
+        let xs = [
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            1.0,
+            -1.0,
+            2.999_999_999,
+            -2.000_000_001,
+            1e15 + 0.5,
+        ];
+        for x in xs
+            .into_iter()
+            .chain((0..2000).map(|k| (k as f64 - 1000.0) * 0.0137))
+        {
+            assert_eq!(ceil_i64(x), x.ceil() as i64, "{x}");
+            assert_eq!(floor_i64(x), x.floor() as i64, "{x}");
+        }
+        assert_eq!((ceil_i64(f64::NAN), floor_i64(f64::NAN)), (0, 0));
+    }
 
     #[test]
     fn weights_follow_eq_22() {
@@ -856,5 +951,76 @@ mod tests {
                 tr[i]
             );
         }
+    }
+
+    #[test]
+    fn the_fused_step_is_map_step_and_forces_bit_for_bit() {
+        // Coupler::step (one pass, on 2 threads) against map, step_with and forces
+        // one after the other (1 thread), over two steps with the particles moved in
+        // between: the same populations, cells and forces to the last bit.
+        let units = Units {
+            dx: 1.0,
+            dt: 1.0,
+            rho: 1.0,
+        };
+        let n = 16usize;
+        let mut p = Particles::new();
+        for (x, r) in [
+            ([0.2, 8.0, 8.3], 3.0),
+            ([5.9, 8.1, 8.0], 3.0),
+            ([11.0, 4.5, 12.2], 3.7),
+        ] {
+            let id = p.add(Vec3::new(x[0], x[1], x[2]), r, 1.0, 0);
+            let i = p.index_of(id).unwrap();
+            p.velocity[i] = Vec3::new(0.01, -0.02, 0.005);
+            p.angular_velocity[i] = Vec3::new(0.001, 0.002, -0.003);
+        }
+        let params = lbm::Params {
+            tau: 0.8,
+            collision: lbm::Collision::TRT,
+            force: [1e-5, 0.0, 0.0],
+        };
+        let solver = || {
+            let mut s = lbm::Solver::new(lbm::Geometry::new(n, n, n), params).unwrap();
+            s.initialize(|x, y, z| {
+                let s = (x * 7 + y * 3 + z * 5) as f64;
+                (
+                    1.0,
+                    [0.01 * (0.3 * s).sin(), 0.02 * (0.11 * s).cos(), -0.004],
+                )
+            });
+            s
+        };
+        let pool = |k| {
+            std::sync::Arc::new(
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(k)
+                    .build()
+                    .unwrap(),
+            )
+        };
+        let (mut a, mut b) = (solver().with_pool(pool(1)), solver().with_pool(pool(2)));
+        let (mut ca, mut cb) = (
+            Coupler::new([n; 3], units, 0.8, CouplerParams::default()),
+            Coupler::new([n; 3], units, 0.8, CouplerParams::default()),
+        );
+        let (mut fa, mut ta, mut fb, mut tb) = (vec![], vec![], vec![], vec![]);
+        for _ in 0..2 {
+            ca.map(&p);
+            a.step_with(ca.cells_mut());
+            ca.forces(p.len(), &mut fa, &mut ta);
+            cb.step(&mut b, &p, p.len(), &mut fb, &mut tb);
+            assert_eq!((&fa, &ta), (&fb, &tb));
+            assert!(ca.cells().nodes().eq(cb.cells().nodes()));
+            assert!(ca.cells().exchange().eq(cb.cells().exchange()));
+            for idx in 0..n * n * n {
+                assert_eq!(a.populations(idx), b.populations(idx), "node {idx}");
+            }
+            for i in 0..p.len() {
+                let v = p.velocity[i];
+                p.position[i] += v * 10.0;
+            }
+        }
+        assert!(fa.iter().all(|f| f.norm() > 0.0));
     }
 }

@@ -128,11 +128,14 @@ impl CoupledSystem {
     }
 
     fn step_inner(&mut self) -> Result<(), CouplingError> {
-        self.coupler.map(&self.dem.particles);
-        self.lbm.step_with(self.coupler.cells_mut());
         let n = self.dem.particles.len();
-        self.coupler
-            .forces(n, &mut self.hydro_force, &mut self.hydro_torque);
+        self.coupler.step(
+            &mut self.lbm,
+            &self.dem.particles,
+            n,
+            &mut self.hydro_force,
+            &mut self.hydro_torque,
+        );
         let p = &mut self.dem.particles;
         p.external_force.copy_from_slice(&self.hydro_force);
         p.external_torque.copy_from_slice(&self.hydro_torque);

@@ -91,15 +91,19 @@ impl PlaneCells {
             Some(&l) => (l as usize) < first,
             None => first >= self.first,
         };
-        let one_row =
-            first >= self.first && (first - self.first) / self.nx == (last - self.first) / self.nx;
-        if !(last < self.end && after_last && one_row) {
+        // The rows to open up to the row of `first`, whose end the run must not reach
+        // (no division: rows open one by one, at most ny per plane in all).
+        let (mut opened, mut row_end) = (0, self.row_end);
+        while first >= row_end {
+            opened += 1;
+            row_end += self.nx;
+        }
+        if !(last < self.end && after_last && first >= self.first && last < row_end) {
             self.refuse(first, 0.0);
         }
-        while first >= self.row_end {
-            self.row_start.push(self.idx.len() as u32);
-            self.row_end += self.nx;
-        }
+        let at = self.idx.len() as u32;
+        self.row_start.extend(std::iter::repeat_n(at, opened));
+        self.row_end = row_end;
         self.idx.extend(first as u32..=last as u32);
         let len = self.weight.len();
         self.weight.reserve(n);

@@ -10,8 +10,8 @@ use crate::error::LbmError;
 use crate::field::PopulationField;
 use crate::geometry::Geometry;
 use crate::lattice::{C, CS2, OPP, Q, W};
-use crate::psm::SolidCells;
-use crate::streaming::{Isa, Plan, Populations, PsmView, Sweep, neighbour};
+use crate::psm::{PlaneCells, SolidCells};
+use crate::streaming::{Isa, Plan, Populations, Sweep, neighbour};
 
 /// Parameters of a single-phase solver, in lattice units.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -169,7 +169,14 @@ impl Solver {
 
     /// Advances one time step (collision and streaming).
     pub fn step(&mut self) {
-        self.sweep(None);
+        let nz = self.geometry.dims()[2];
+        self.sweep(|sweep, isa, even| {
+            (0..nz).into_par_iter().for_each(|z| {
+                // SAFETY: `f` is borrowed mutably for the whole sweep, holds 19 n
+                // values, and `isa` was checked at construction.
+                unsafe { sweep.plane(isa, z, even, None) }
+            });
+        });
     }
 
     /// Advances one time step with the partially saturated cells `cells` (PSM,
@@ -179,39 +186,60 @@ impl Solver {
     /// # Panics
     /// If `cells` was made for a lattice of other dimensions.
     pub fn step_with(&mut self, cells: &mut SolidCells) {
+        let mut none = vec![(); cells.planes().len()];
+        self.step_with_planes(cells, &mut none, |_, _, _| {}, |_, _, _| {});
+    }
+
+    /// [`Solver::step_with`], with each plane's cells handed to `fill` just before the
+    /// plane is swept and to `read` just after (its exchange written), on the thread
+    /// that sweeps it, with `state[z]` — one parallel pass in which a coupling fills a
+    /// plane's cells and reduces their exchange while they are in cache. `fill` may
+    /// rewrite the cells of its plane only (each plane's sweep reads its own cells).
+    ///
+    /// # Panics
+    /// If `cells` was made for a lattice of other dimensions, or `state` does not hold
+    /// one entry per plane.
+    pub fn step_with_planes<T: Send>(
+        &mut self,
+        cells: &mut SolidCells,
+        state: &mut [T],
+        fill: impl Fn(usize, &mut T, &mut PlaneCells) + Sync,
+        read: impl Fn(usize, &mut T, &PlaneCells) + Sync,
+    ) {
         assert_eq!(
             cells.dims(),
             self.geometry.dims(),
             "the solid cells were made for another lattice"
         );
-        self.sweep(Some(PsmView::new(cells)));
-        for p in cells.planes_mut() {
-            // SAFETY: the sweep of each plane zeroed, then wrote, all its cells' entries.
-            unsafe { p.exchange_written() };
-        }
+        assert_eq!(state.len(), cells.planes().len(), "one state per plane");
+        self.sweep(|sweep, isa, even| {
+            cells
+                .planes_mut()
+                .par_iter_mut()
+                .zip(state.par_iter_mut())
+                .enumerate()
+                .for_each(|(z, (plane, t))| {
+                    fill(z, t, plane);
+                    // SAFETY: as in `step`; the plane's cells are this thread's alone.
+                    unsafe { sweep.plane(isa, z, even, Some(plane)) };
+                    read(z, t, plane);
+                });
+        });
     }
 
-    fn sweep(&mut self, psm: Option<PsmView<'_>>) {
-        let even = !self.swapped;
-        let isa = self.isa;
-        let nz = self.geometry.dims()[2];
+    /// One sweep: `planes` sweeps every plane with the shared state, the instruction
+    /// set and the parity of the step, inside the solver's pool; then the step counts.
+    fn sweep(&mut self, planes: impl FnOnce(&Sweep<'_>, Isa, bool) + Send) {
         let sweep = Sweep {
             f: Populations::new(self.f.as_mut_slice()),
             plan: &self.plan,
             rates: self.rates,
             force: self.params.force,
-            psm,
         };
-        let run = || {
-            (0..nz).into_par_iter().for_each(|z| {
-                // SAFETY: `f` is borrowed mutably for the whole sweep, holds 19 n
-                // values, and `isa` was checked at construction.
-                unsafe { sweep.plane(isa, z, even) }
-            });
-        };
+        let (isa, even) = (self.isa, !self.swapped);
         match &self.pool {
-            Some(pool) => pool.install(run),
-            None => run(),
+            Some(pool) => pool.install(|| planes(&sweep, isa, even)),
+            None => planes(&sweep, isa, even),
         }
         self.swapped = !self.swapped;
         self.step += 1;

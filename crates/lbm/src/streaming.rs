@@ -24,7 +24,7 @@ use crate::collision::{Pops, Rates, collide, collide_psm};
 use crate::geometry::Geometry;
 use crate::lanes::Lanes;
 use crate::lattice::{C, OPP, Q};
-use crate::psm::{PlaneCells, SolidCells};
+use crate::psm::PlaneCells;
 
 /// A node that needs the general (scalar) path: next to a non-fluid node or on the
 /// periodic seam of x.
@@ -173,44 +173,7 @@ pub(crate) struct Sweep<'a> {
     pub plan: &'a Plan,
     pub rates: Rates,
     pub force: [Real; 3],
-    /// Partially saturated cells of this step, if any.
-    pub psm: Option<PsmView<'a>>,
 }
-
-/// The solid cells of one sweep, each plane's exchange written through a shared
-/// pointer.
-pub(crate) struct PsmView<'a> {
-    pub cells: &'a SolidCells,
-    exchange: Vec<*mut [Real; 3]>,
-}
-
-impl<'a> PsmView<'a> {
-    /// Borrows `cells` for a sweep, with room for every cell's exchange (the sweep of
-    /// each plane zeroes its cells' entries before it writes them; `Solver::step_with`
-    /// marks them written afterwards).
-    pub(crate) fn new(cells: &'a mut SolidCells) -> Self {
-        let exchange = cells
-            .planes_mut()
-            .iter_mut()
-            .map(|p| p.exchange_room())
-            .collect();
-        Self { cells, exchange }
-    }
-
-    /// The cells of plane `z` and their pointers.
-    fn plane(&self, z: usize) -> (&PlaneCells, PlanePsm) {
-        let p = &self.cells.planes()[z];
-        let pointers = PlanePsm {
-            weight: p.weight_ptr(),
-            velocity: p.velocity_ptr(),
-            exchange: self.exchange[z],
-        };
-        (p, pointers)
-    }
-}
-// SAFETY: each plane's exchange is written by the one thread that sweeps the plane.
-unsafe impl Send for PsmView<'_> {}
-unsafe impl Sync for PsmView<'_> {}
 
 /// The solid cells of the plane being swept (indexed by the plane's cell slots).
 #[derive(Clone, Copy)]
@@ -283,17 +246,52 @@ impl Sweep<'_> {
     /// `self.f` must point to `19 n` populations laid out as in the module
     /// documentation, with no other access to them while sweeps run, and `isa` must be
     /// supported by the processor. Different planes may run concurrently.
-    pub(crate) unsafe fn plane(&self, isa: Isa, z: usize, even: bool) {
+    pub(crate) unsafe fn plane(
+        &self,
+        isa: Isa,
+        z: usize,
+        even: bool,
+        cells: Option<&mut PlaneCells>,
+    ) {
         let forced = self.force != [0.0; 3];
+        let Some(cells) = cells else {
+            // SAFETY: forwarded.
+            unsafe { self.plane_with(isa, z, even, forced, None) };
+            return;
+        };
+        // The exchange of every cell is zeroed, then written, by the kernel.
+        let exchange = cells.exchange_room();
+        let pointers = PlanePsm {
+            weight: cells.weight_ptr(),
+            velocity: cells.velocity_ptr(),
+            exchange,
+        };
+        // SAFETY: forwarded; `pointers` are the plane's own, with room for the
+        // exchange of each of its cells.
+        unsafe {
+            self.plane_with(isa, z, even, forced, Some((&*cells, pointers)));
+            cells.exchange_written();
+        }
+    }
+
+    /// [`Sweep::plane`] with the plane's covered cells, if any, and their pointers.
+    unsafe fn plane_with(
+        &self,
+        isa: Isa,
+        z: usize,
+        even: bool,
+        forced: bool,
+        psm: Option<(&PlaneCells, PlanePsm)>,
+    ) {
         // SAFETY: forwarded from the caller; the vector variants are only chosen when
         // `Isa::detect` found the instruction set.
         unsafe {
             match isa {
                 #[cfg(target_arch = "x86_64")]
-                Isa::Avx512 => plane_avx512(self, z, even, forced),
+                Isa::Avx512 => plane_avx512(self, z, even, forced, psm),
                 #[cfg(target_arch = "x86_64")]
-                Isa::Avx2 => plane_avx2(self, z, even, forced),
-                _ => plane_dispatch::<2, false>(self, z, even, forced),
+                Isa::Avx2 => plane_avx2(self, z, even, forced, psm),
+                _ => plane_dispatch::<2, false>(self, z, even, forced, psm),
             }
         }
     }
@@ -301,16 +299,28 @@ impl Sweep<'_> {
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx2,fma")]
-unsafe fn plane_avx512(s: &Sweep<'_>, z: usize, even: bool, forced: bool) {
+unsafe fn plane_avx512(
+    s: &Sweep<'_>,
+    z: usize,
+    even: bool,
+    forced: bool,
+    psm: Option<(&PlaneCells, PlanePsm)>,
+) {
     // SAFETY: forwarded.
-    unsafe { plane_dispatch::<8, true>(s, z, even, forced) }
+    unsafe { plane_dispatch::<8, true>(s, z, even, forced, psm) }
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn plane_avx2(s: &Sweep<'_>, z: usize, even: bool, forced: bool) {
+unsafe fn plane_avx2(
+    s: &Sweep<'_>,
+    z: usize,
+    even: bool,
+    forced: bool,
+    psm: Option<(&PlaneCells, PlanePsm)>,
+) {
     // SAFETY: forwarded.
-    unsafe { plane_dispatch::<4, true>(s, z, even, forced) }
+    unsafe { plane_dispatch::<4, true>(s, z, even, forced, psm) }
 }
 
 #[inline(always)]
@@ -319,18 +329,19 @@ unsafe fn plane_dispatch<const N: usize, const FUSED: bool>(
     z: usize,
     even: bool,
     forced: bool,
+    psm: Option<(&PlaneCells, PlanePsm)>,
 ) {
     // SAFETY: forwarded.
     unsafe {
-        match (even, forced, s.psm.is_some()) {
-            (true, false, false) => plane_kernel::<N, true, false, FUSED, false>(s, z),
-            (true, true, false) => plane_kernel::<N, true, true, FUSED, false>(s, z),
-            (false, false, false) => plane_kernel::<N, false, false, FUSED, false>(s, z),
-            (false, true, false) => plane_kernel::<N, false, true, FUSED, false>(s, z),
-            (true, false, true) => plane_kernel::<N, true, false, FUSED, true>(s, z),
-            (true, true, true) => plane_kernel::<N, true, true, FUSED, true>(s, z),
-            (false, false, true) => plane_kernel::<N, false, false, FUSED, true>(s, z),
-            (false, true, true) => plane_kernel::<N, false, true, FUSED, true>(s, z),
+        match (even, forced, psm.is_some()) {
+            (true, false, false) => plane_kernel::<N, true, false, FUSED, false>(s, z, psm),
+            (true, true, false) => plane_kernel::<N, true, true, FUSED, false>(s, z, psm),
+            (false, false, false) => plane_kernel::<N, false, false, FUSED, false>(s, z, psm),
+            (false, true, false) => plane_kernel::<N, false, true, FUSED, false>(s, z, psm),
+            (true, false, true) => plane_kernel::<N, true, false, FUSED, true>(s, z, psm),
+            (true, true, true) => plane_kernel::<N, true, true, FUSED, true>(s, z, psm),
+            (false, false, true) => plane_kernel::<N, false, false, FUSED, true>(s, z, psm),
+            (false, true, true) => plane_kernel::<N, false, true, FUSED, true>(s, z, psm),
         }
     }
 }
@@ -345,17 +356,17 @@ unsafe fn plane_kernel<
 >(
     s: &Sweep<'_>,
     z: usize,
+    psm: Option<(&PlaneCells, PlanePsm)>,
 ) {
     let [nx, ny, nz] = s.plan.dims;
     let n = s.plan.stride;
     let base = s.f.0;
     let mut pending = PendingBundle::<N>::new();
     let mut pending_psm = PendingBundle::<N>::new();
-    let (cells, pp) = match &s.psm {
-        Some(p) => {
-            let (cells, pp) = p.plane(z);
+    let (cells, pp) = match psm {
+        Some((cells, pp)) => {
             // SAFETY: this thread alone sweeps plane z, and the exchange has room for
-            // one entry per cell of the plane (`PsmView::new`); all-zero bytes are 0.0.
+            // one entry per cell of the plane (`Sweep::plane`); all-zero bytes are 0.0.
             unsafe { std::ptr::write_bytes(pp.exchange, 0, cells.len()) };
             (Some(cells), pp)
         }
@@ -551,7 +562,7 @@ struct Pending<'a> {
     load: [usize; Q],
     store: [usize; Q],
     special: Option<&'a Special>,
-    /// Index into the sweep's [`SolidCells`] of a partially saturated node.
+    /// Index into the plane's [`PlaneCells`] of a partially saturated node.
     slot: u32,
 }
 
