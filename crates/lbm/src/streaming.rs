@@ -744,13 +744,15 @@ unsafe fn bundle_psm<const N: usize, const FORCED: bool, const FUSED: bool>(
     s: &Sweep<'_>,
     psm: &PlanePsm,
 ) {
-    let mut f = [Lanes::<N>::splat(0.0); Q];
-    // SAFETY: the caller's bounds; all 19 loads of the bundle happen before its stores,
-    // which go to the same set of locations (module documentation).
+    let mut io = RowBundle {
+        base,
+        load,
+        store,
+        x,
+    };
+    // SAFETY: the caller's bounds; the kernel reads each pair before it writes it, and
+    // a pair's stores go to its own load locations (module documentation).
     unsafe {
-        for a in 0..Q {
-            f[a] = Lanes::load(base.offset(load[a] + x));
-        }
         let mut b = Lanes::<N>::splat(0.0);
         let mut v = [Lanes::<N>::splat(0.0); 3];
         if covered.len() == N {
@@ -771,10 +773,7 @@ unsafe fn bundle_psm<const N: usize, const FORCED: bool, const FUSED: bool>(
                 }
             }
         }
-        let (_, ex) = collide_psm::<N, FORCED, FUSED>(&mut f, &s.rates, s.force, b, v);
-        for a in 0..Q {
-            f[a].store(base.offset(store[a] + x));
-        }
+        let (_, ex) = collide_psm::<N, FORCED, FUSED>(&mut io, &s.rates, s.force, b, v);
         for (j, &c) in covered.iter().enumerate() {
             let l = (c - first) as usize;
             *psm.exchange.add(slot + j) = [ex[0].0[l], ex[1].0[l], ex[2].0[l]];

@@ -166,18 +166,23 @@ pub(crate) fn collide<const N: usize, const FORCED: bool, const FUSED: bool>(
 /// [`collide`], `Ω^s_{a,ā} = P ± M`, `P = e⁺(v) − e⁺(u)`, `M = e⁻(v) + e⁻(u) − d`
 /// (`d = f_a − f_ā`), so `A' = (1 − B) A + B P` and `B' = (1 − B) B_Δ + B M`.
 ///
+/// In the arithmetic: `A` and `B_Δ` as in [`collide`]; `P = ρ w (4.5 (c·v − c·u)(c·v +
+/// c·u) + β_v − β_u)` with `β = 1 − 1.5 |·|²`; `M = 3 ρ w (c·v + c·u) − d`; then
+/// `A' = A + B (P − A)`, `B' = B_Δ + B (M − B_Δ)`.
+///
 /// Returns the moments and the momentum the solid term gave the fluid,
-/// `B Σ_a Ω_a^s e_a = B Σ_pairs 2 M c`.
+/// `B Σ_a Ω_a^s e_a = B Σ_pairs 2 M c`. Reads each pair before it writes it, as
+/// [`collide`], so `f` may be the lattice itself.
 #[inline(always)]
 pub(crate) fn collide_psm<const N: usize, const FORCED: bool, const FUSED: bool>(
-    f: &mut [Lanes<N>; Q],
+    f: &mut impl Pops<N>,
     rates: &Rates,
     force: [Real; 3],
     weight: Lanes<N>,
     v: [Lanes<N>; 3],
 ) -> (Moments<N>, [Lanes<N>; 3]) {
     type L<const M: usize> = Lanes<M>;
-    let f0 = f[0];
+    let f0 = f.get(0);
     let Moments {
         rho,
         u: [ux, uy, uz],
@@ -186,7 +191,8 @@ pub(crate) fn collide_psm<const N: usize, const FORCED: bool, const FUSED: bool>
     let usq = ux.mul_add::<FUSED>(ux, uy.mul_add::<FUSED>(uy, uz * uz));
     let vsq = vx.mul_add::<FUSED>(vx, vy.mul_add::<FUSED>(vy, vz * vz));
     let base_u = usq.mul_add::<FUSED>(L::splat(-1.5), L::splat(1.0));
-    let base_v = vsq.mul_add::<FUSED>(L::splat(-1.5), L::splat(1.0));
+    // β_v − β_u.
+    let dbase = (vsq - usq) * (-1.5);
     let (op, om, ap, am) = (
         rates.omega_plus,
         rates.omega_minus,
@@ -199,68 +205,142 @@ pub(crate) fn collide_psm<const N: usize, const FORCED: bool, const FUSED: bool>
     } else {
         L::splat(0.0)
     };
-    let keep = L::splat(1.0) - weight;
 
     // Rest population: Δ0 = −ω⁺ (f0 − e0) − (1 − ω⁺/2) u·F, Ω0 = e0(v) − e0(u).
     let e0u = rho * base_u * (1.0 / 3.0);
-    let e0v = rho * base_v * (1.0 / 3.0);
     let mut d0 = (f0 - e0u) * (-op);
     if FORCED {
         d0 = uf.mul_add::<FUSED>(L::splat(-ap), d0);
     }
-    f[0] = f0 + (keep * d0 + weight * (e0v - e0u));
+    let p0 = rho * dbase * (1.0 / 3.0);
+    f.set(0, f0 + (p0 - d0).mul_add::<FUSED>(weight, d0));
 
+    let half_op = L::splat(-0.5 * op);
+    let half_om = L::splat(0.5 * om);
+    // Per class (axis w = 1/18, diagonal 1/36): ρ ω⁺ w, 3 ρ ω⁻ w, 4.5 ρ w, ρ w (β_v −
+    // β_u), 3 ρ w.
+    let class = |w: Real| {
+        (
+            rho * (op * w),
+            rho * (3.0 * om * w),
+            rho * (4.5 * w),
+            rho * dbase * w,
+            rho * (3.0 * w),
+        )
+    };
+    let (axis, diag) = (class(1.0 / 18.0), class(1.0 / 36.0));
+    let (c2_axis, c2_diag) = if FORCED {
+        (uf * (ap * 3.0 / 18.0), uf * (ap * 3.0 / 36.0))
+    } else {
+        (L::splat(0.0), L::splat(0.0))
+    };
+    // Σ_pairs B M c, doubled at the end.
     let mut ex = [L::<N>::splat(0.0); 3];
     macro_rules! pair {
-        ($k:literal, $w:expr, $cu:expr, $cv:expr, $cf:expr, [$cx:expr, $cy:expr, $cz:expr]) => {{
+        ($k:literal, $class:expr, $c2:expr, $w:expr, $cu:expr, $cv:expr, $cf:expr, [$cx:expr, $cy:expr, $cz:expr]) => {{
+            let (ka, kb, kp, kd, km) = $class;
             let (cu, cv) = ($cu, $cv);
-            let w: Real = $w;
-            let fp = f[2 * $k + 1];
-            let fm = f[2 * $k + 2];
-            let rw = rho * w;
-            let tu = (cu * cu).mul_add::<FUSED>(L::splat(4.5), base_u);
-            let tv = (cv * cv).mul_add::<FUSED>(L::splat(4.5), base_v);
-            let sum = fp + fm;
-            let dif = fp - fm;
-            let mut a = (rw * tu - sum * 0.5) * op;
-            let mut b = (rw * cu * 3.0 - dif * 0.5) * om;
+            let fp = f.get(2 * $k + 1);
+            let fm = f.get(2 * $k + 2);
+            let t = (cu * cu).mul_add::<FUSED>(L::splat(4.5), base_u);
+            // −d = f_ā − f_a.
+            let nd = fm - fp;
+            let mut a = ka.mul_add::<FUSED>(t, (fp + fm) * half_op);
+            let mut b = kb.mul_add::<FUSED>(cu, nd * half_om);
             if FORCED {
                 let cf: Real = $cf;
-                a = a + (cu * (9.0 * w * ap * cf) - uf * (3.0 * w * ap));
-                b = b + 3.0 * w * am * cf;
+                a = cu.mul_add::<FUSED>(L::splat(9.0 * $w * ap * cf), a) - $c2;
+                b = b + 3.0 * $w * am * cf;
             }
-            let p = rw * (tv - tu);
-            let m = rw * (cv + cu) * 3.0 - dif;
-            let a2 = keep * a + weight * p;
-            let b2 = keep * b + weight * m;
-            f[2 * $k + 1] = (fp + a2) + b2;
-            f[2 * $k + 2] = (fm + a2) - b2;
-            let m2 = weight * m * 2.0;
+            let s = cv + cu;
+            let p = kp.mul_add::<FUSED>((cv - cu) * s, kd);
+            let m = km.mul_add::<FUSED>(s, nd);
+            let a2 = (p - a).mul_add::<FUSED>(weight, a);
+            let b2 = (m - b).mul_add::<FUSED>(weight, b);
+            f.set(2 * $k + 1, (fp + a2) + b2);
+            f.set(2 * $k + 2, (fm + a2) - b2);
+            let wm = weight * m;
             let c: [Real; 3] = [$cx, $cy, $cz];
             for dd in 0..3 {
-                if c[dd] != 0.0 {
-                    ex[dd] = ex[dd] + m2 * c[dd];
+                if c[dd] > 0.0 {
+                    ex[dd] = ex[dd] + wm;
+                } else if c[dd] < 0.0 {
+                    ex[dd] = ex[dd] - wm;
                 }
             }
         }};
     }
     const AX: Real = 1.0 / 18.0;
     const DG: Real = 1.0 / 36.0;
-    pair!(0, AX, ux, vx, fx, [1.0, 0.0, 0.0]);
-    pair!(1, AX, uy, vy, fy, [0.0, 1.0, 0.0]);
-    pair!(2, AX, uz, vz, fz, [0.0, 0.0, 1.0]);
-    pair!(3, DG, ux + uy, vx + vy, fx + fy, [1.0, 1.0, 0.0]);
-    pair!(4, DG, ux - uy, vx - vy, fx - fy, [1.0, -1.0, 0.0]);
-    pair!(5, DG, ux + uz, vx + vz, fx + fz, [1.0, 0.0, 1.0]);
-    pair!(6, DG, ux - uz, vx - vz, fx - fz, [1.0, 0.0, -1.0]);
-    pair!(7, DG, uy + uz, vy + vz, fy + fz, [0.0, 1.0, 1.0]);
-    pair!(8, DG, uy - uz, vy - vz, fy - fz, [0.0, 1.0, -1.0]);
+    pair!(0, axis, c2_axis, AX, ux, vx, fx, [1.0, 0.0, 0.0]);
+    pair!(1, axis, c2_axis, AX, uy, vy, fy, [0.0, 1.0, 0.0]);
+    pair!(2, axis, c2_axis, AX, uz, vz, fz, [0.0, 0.0, 1.0]);
+    pair!(
+        3,
+        diag,
+        c2_diag,
+        DG,
+        ux + uy,
+        vx + vy,
+        fx + fy,
+        [1.0, 1.0, 0.0]
+    );
+    pair!(
+        4,
+        diag,
+        c2_diag,
+        DG,
+        ux - uy,
+        vx - vy,
+        fx - fy,
+        [1.0, -1.0, 0.0]
+    );
+    pair!(
+        5,
+        diag,
+        c2_diag,
+        DG,
+        ux + uz,
+        vx + vz,
+        fx + fz,
+        [1.0, 0.0, 1.0]
+    );
+    pair!(
+        6,
+        diag,
+        c2_diag,
+        DG,
+        ux - uz,
+        vx - vz,
+        fx - fz,
+        [1.0, 0.0, -1.0]
+    );
+    pair!(
+        7,
+        diag,
+        c2_diag,
+        DG,
+        uy + uz,
+        vy + vz,
+        fy + fz,
+        [0.0, 1.0, 1.0]
+    );
+    pair!(
+        8,
+        diag,
+        c2_diag,
+        DG,
+        uy - uz,
+        vy - vz,
+        fy - fz,
+        [0.0, 1.0, -1.0]
+    );
     (
         Moments {
             rho,
             u: [ux, uy, uz],
         },
-        ex,
+        ex.map(|e| e * 2.0),
     )
 }
 
