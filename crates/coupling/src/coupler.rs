@@ -328,12 +328,12 @@ impl Plane {
                 // covered cells (for a sphere, the one run the row meets) goes in at
                 // once.
                 let gammas = &mut self.gammas;
+                let on = s.sampler.row(q.dy, q.dz);
+                let at = |idx: u32| s.sampler.fraction_on(&on, q.arm(idx, s.c[0])[0]);
                 gammas.clear();
-                gammas.extend((first..a).map(|idx| s.sampler.fraction(q.arm(idx, s.c[0]))));
+                gammas.extend((first..a).map(at));
                 gammas.resize(gammas.len() + (b - a) as usize, 1.0);
-                gammas.extend(
-                    (b.max(first)..last + 1).map(|idx| s.sampler.fraction(q.arm(idx, s.c[0]))),
-                );
+                gammas.extend((b.max(first)..last + 1).map(at));
                 let covered = |x: f64| x > 0.0;
                 let mut lo = 0;
                 while lo < gammas.len() {

@@ -94,7 +94,8 @@ impl Sampler {
     /// [`Sampler::cut`].
     #[inline(always)]
     fn level(&self, x: f64, y: f64, z: f64, l: usize) -> f64 {
-        let d2 = x * x + y * y + z * z;
+        // Summed as x² + (y² + z²), as on a row ([`SampledRow`]).
+        let d2 = x * x + (y * y + z * z);
         if d2 >= self.outer2[l] {
             0.0
         } else if d2 <= self.inner2[l] {
@@ -142,13 +143,75 @@ impl Sampler {
         let sq = |a: f64| [(a - q) * (a - q), (a + q) * (a + q)];
         let (xs, ys, zs) = (sq(x), sq(y), sq(z));
         let (rho, inv_h) = (self.rho[l], (1u64 << l) as f64);
+        let yz = [ys[0] + zs[0], ys[0] + zs[1], ys[1] + zs[0], ys[1] + zs[1]];
+        Self::ramps(xs, yz, rho, inv_h)
+    }
+
+    /// The mean of the 8 leaf ramps whose squared distances are `xs[i] + yz[j]`.
+    #[inline(always)]
+    fn ramps(xs: [f64; 2], yz: [f64; 4], rho: f64, inv_h: f64) -> f64 {
         let mut v = [0.0; 8];
         for (k, out) in v.iter_mut().enumerate() {
-            let d2 = xs[k >> 2] + ys[(k >> 1) & 1] + zs[k & 1];
+            let d2 = xs[k >> 2] + yz[k & 3];
             *out = (0.5 + (rho - d2.sqrt()) * inv_h).clamp(0.0, 1.0);
         }
         0.125 * (((v[0] + v[1]) + (v[2] + v[3])) + ((v[4] + v[5]) + (v[6] + v[7])))
     }
+
+    /// What the cells of one row `(y, z)` (relative to the centre) share, for
+    /// [`Sampler::fraction_on`].
+    #[inline(always)]
+    pub fn row(&self, y: f64, z: f64) -> SampledRow {
+        let q = 0.25;
+        let sq = |a: f64| [(a - q) * (a - q), (a + q) * (a + q)];
+        let (ys, zs) = (sq(y), sq(z));
+        SampledRow {
+            y,
+            z,
+            yz2: y * y + z * z,
+            yz: [ys[0] + zs[0], ys[0] + zs[1], ys[1] + zs[0], ys[1] + zs[1]],
+        }
+    }
+
+    /// [`Sampler::fraction`] of the cell at `x` on `row`, bit for bit, with the row's
+    /// squares computed once (at the default depth 1 the 8 leaves need only the two
+    /// squares in x).
+    #[inline(always)]
+    pub fn fraction_on(&self, row: &SampledRow, x: f64) -> f64 {
+        let d2 = x * x + row.yz2;
+        if d2 >= self.outer2[0] {
+            0.0
+        } else if d2 <= self.inner2[0] {
+            1.0
+        } else if self.depth == 1 {
+            self.cut_on(row, x)
+        } else {
+            self.cut(x, row.y, row.z, d2, 0)
+        }
+    }
+
+    /// A cut cell of a row at depth 1 (out of line, as [`Sampler::cut`]).
+    #[inline(never)]
+    fn cut_on(&self, row: &SampledRow, x: f64) -> f64 {
+        let q = 0.25;
+        Self::ramps(
+            [(x - q) * (x - q), (x + q) * (x + q)],
+            row.yz,
+            self.rho[1],
+            2.0,
+        )
+    }
+}
+
+/// The squares one row of cells shares ([`Sampler::row`]).
+#[derive(Clone, Copy, Debug)]
+pub struct SampledRow {
+    y: f64,
+    z: f64,
+    /// `y² + z²`.
+    yz2: f64,
+    /// `(y ∓ ¼)² + (z ∓ ¼)²`, the 4 combinations.
+    yz: [f64; 4],
 }
 
 #[cfg(test)]
@@ -239,6 +302,27 @@ mod tests {
                     let d2 = c[0] * c[0] + c[1] * c[1] + c[2] * c[2];
                     if d2 >= s.reach2() {
                         assert_eq!(want, 0.0, "depth {depth}, r {r}, cell {c:?}");
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_row_path_is_the_cell_path_bit_for_bit() {
+        for depth in 0..=3 {
+            for r in [0.7, 3.0, 4.7] {
+                let s = Sampler::new(r, depth);
+                for (y, z) in [(0.13, -0.77), (1.5, 2.25), (-2.9, 0.4), (0.0, 0.0)] {
+                    let row = s.row(y, z);
+                    for k in -80..=80 {
+                        let x = k as f64 * 0.0731;
+                        let (a, b) = (s.fraction_on(&row, x), s.fraction([x, y, z]));
+                        assert_eq!(
+                            a.to_bits(),
+                            b.to_bits(),
+                            "depth {depth} r {r} ({x}, {y}, {z})"
+                        );
                     }
                 }
             }

@@ -13,6 +13,6 @@ mod system;
 pub mod units;
 
 pub use coupler::{Coupler, CouplerParams, SurfacePoint, Weighting};
-pub use fraction::{Sampler, cell_fraction};
+pub use fraction::{SampledRow, Sampler, cell_fraction};
 pub use system::{CoupledSystem, CouplingError};
 pub use units::Units;
