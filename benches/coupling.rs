@@ -1,6 +1,7 @@
 //! `cargo bench --bench coupling`: the cost of the PSM coupling on a 128³ periodic lattice
-//! (TRT, τ = 0.8) with 400 moving spheres of 10 cells diameter covering ~10% of the
-//! cells. Per lattice step: the plain sweep (`Solver::step`), the coupled sweep
+//! (TRT, τ = 0.8) with a few hundred moving spheres of 10 cells diameter: 305, which
+//! cover 10% of the cells, and 400, which fill ~10% of the volume (13% of the cells).
+//! Per lattice step: the plain sweep (`Solver::step`), the coupled sweep
 //! (`Solver::step_with` on the covered cells), the solid-fraction update
 //! (`Coupler::map`) and the force reduction (`Coupler::forces`), each timed alone and
 //! the three in turn; and the whole coupled step as the cases run it (`Coupler::step`:
@@ -10,9 +11,9 @@
 //!
 //! Environment: `LBDEM_BENCH_REPS=5`, `LBDEM_BENCH_STEPS=20`, `LBDEM_BENCH_THREADS=2`,
 //! `LBDEM_BENCH_DEPTH` (sub-cell sampling depth; the default of `CouplerParams`),
-//! `LBDEM_BENCH_SPHERES=400` (305 cover 10% of the cells);
+//! `LBDEM_BENCH_SPHERES=305,400` (the sphere counts, one bench each);
 //! `LBDEM_BENCH_MAP_ONLY=1` times the solid-fraction update alone, `STEPS × REPS`
-//! times, and stops (for profiling it, e.g. under callgrind or perf).
+//! times, and stops after it (for profiling it, e.g. under callgrind or perf).
 
 use std::sync::Arc;
 use std::time::Instant;
@@ -35,6 +36,26 @@ fn env(name: &str, default: usize) -> usize {
 }
 
 fn main() {
+    // 305 spheres cover 10% of the cells (the figure), 400 fill ~10% of the
+    // volume (13% of the cells covered).
+    let spheres: Vec<usize> = std::env::var("LBDEM_BENCH_SPHERES")
+        .unwrap_or_else(|_| "305,400".into())
+        .split(',')
+        .map(|s| {
+            s.trim()
+                .parse()
+                .expect("LBDEM_BENCH_SPHERES: counts separated by commas")
+        })
+        .collect();
+    for (k, &count) in spheres.iter().enumerate() {
+        if k > 0 {
+            println!();
+        }
+        bench(count);
+    }
+}
+
+fn bench(spheres: usize) {
     let reps = env("LBDEM_BENCH_REPS", 5);
     let steps = env("LBDEM_BENCH_STEPS", 20);
     let threads = env("LBDEM_BENCH_THREADS", 2);
@@ -67,7 +88,7 @@ fn main() {
         (seed >> 11) as f64 / (1u64 << 53) as f64
     };
     let mut p = Particles::new();
-    for _ in 0..env("LBDEM_BENCH_SPHERES", 400) {
+    for _ in 0..spheres {
         let x = Vec3::new(rnd(), rnd(), rnd()) * n as f64;
         let id = p.add(x, 5.0, 1.0, 0);
         let i = p.index_of(id).unwrap();
