@@ -737,6 +737,52 @@ mod tests {
     use super::*;
     use crate::fraction::cell_fraction;
 
+    const LATTICE_UNITS: Units = Units {
+        dx: 1.0,
+        dt: 1.0,
+        rho: 1.0,
+    };
+
+    /// The lattice of [`seam_spheres`] and [`swirling_solver`] is `SEAM_N`³.
+    const SEAM_N: usize = 16;
+
+    /// Moving, spinning spheres that overlap one another and cross the periodic seams.
+    fn seam_spheres() -> Particles {
+        let mut p = Particles::new();
+        for (x, r) in [
+            ([0.2, 8.0, 8.3], 3.0),
+            ([5.9, 8.1, 8.0], 3.0),
+            ([9.6, 15.7, 0.4], 2.4),
+            ([11.0, 4.5, 12.2], 3.7),
+        ] {
+            let id = p.add(Vec3::new(x[0], x[1], x[2]), r, 1.0, 0);
+            let i = p.index_of(id).unwrap();
+            p.velocity[i] = Vec3::new(0.01, -0.02 * x[1] / 16.0, 0.005);
+            p.angular_velocity[i] = Vec3::new(0.001, 0.002, -0.003 * r / 3.0);
+        }
+        p
+    }
+
+    /// A TRT solver (τ = 0.8) on the `SEAM_N`³ periodic lattice with a swirling
+    /// initial flow and the body force `force`.
+    fn swirling_solver(force: [f64; 3]) -> lbm::Solver {
+        let params = lbm::Params {
+            tau: 0.8,
+            collision: lbm::Collision::TRT,
+            force,
+        };
+        let n = SEAM_N;
+        let mut solver = lbm::Solver::new(lbm::Geometry::new(n, n, n), params).unwrap();
+        solver.initialize(|x, y, z| {
+            let s = (x * 7 + y * 3 + z * 5) as f64;
+            (
+                1.0,
+                [0.01 * (0.3 * s).sin(), 0.02 * (0.11 * s).cos(), -0.004],
+            )
+        });
+        solver
+    }
+
     #[test]
     fn integer_ceil_and_floor_agree_with_the_library() {
         let xs = [
@@ -805,11 +851,7 @@ mod tests {
 
     #[test]
     fn pruned_cell_ranges_lose_no_covered_cell() {
-        let units = Units {
-            dx: 1.0,
-            dt: 1.0,
-            rho: 1.0,
-        };
+        let units = LATTICE_UNITS;
         for (r, c, depth) in [(3.3, [9.71, 10.13, 10.52], 0), (5.0, [10.5, 9.9, 10.02], 2)] {
             let mut p = Particles::new();
             p.add(Vec3::new(c[0], c[1], c[2]), r, 1.0, 0);
@@ -844,11 +886,7 @@ mod tests {
 
     #[test]
     fn overlapping_particles_share_cells_and_wrap_periodically() {
-        let units = Units {
-            dx: 1.0,
-            dt: 1.0,
-            rho: 1.0,
-        };
+        let units = LATTICE_UNITS;
         let mut p = Particles::new();
         // Two touching spheres of radius 3 near the x seam of a 16³ periodic lattice.
         p.add(Vec3::new(0.2, 8.0, 8.0), 3.0, 1.0, 0);
@@ -877,37 +915,10 @@ mod tests {
         // of a cell, the arm to the nearest periodic image — against the coupler's
         // reduction (by runs of a row, at the node), for overlapping spheres across
         // the seams, after a real lattice step.
-        let units = Units {
-            dx: 1.0,
-            dt: 1.0,
-            rho: 1.0,
-        };
-        let n = 16usize;
-        let mut p = Particles::new();
-        for (x, r) in [
-            ([0.2, 8.0, 8.3], 3.0),
-            ([5.9, 8.1, 8.0], 3.0),
-            ([9.6, 15.7, 0.4], 2.4),
-            ([11.0, 4.5, 12.2], 3.7),
-        ] {
-            let id = p.add(Vec3::new(x[0], x[1], x[2]), r, 1.0, 0);
-            let i = p.index_of(id).unwrap();
-            p.velocity[i] = Vec3::new(0.01, -0.02 * x[1] / 16.0, 0.005);
-            p.angular_velocity[i] = Vec3::new(0.001, 0.002, -0.003 * r / 3.0);
-        }
-        let params = lbm::Params {
-            tau: 0.8,
-            collision: lbm::Collision::TRT,
-            force: [0.0; 3],
-        };
-        let mut solver = lbm::Solver::new(lbm::Geometry::new(n, n, n), params).unwrap();
-        solver.initialize(|x, y, z| {
-            let s = (x * 7 + y * 3 + z * 5) as f64;
-            (
-                1.0,
-                [0.01 * (0.3 * s).sin(), 0.02 * (0.11 * s).cos(), -0.004],
-            )
-        });
+        let units = LATTICE_UNITS;
+        let n = SEAM_N;
+        let p = seam_spheres();
+        let mut solver = swirling_solver([0.0; 3]);
         let mut c = Coupler::new([n; 3], units, 0.8, CouplerParams::default());
         c.map(&p);
         solver.step_with(c.cells_mut());
@@ -958,39 +969,10 @@ mod tests {
         // Coupler::step (one pass, on 2 threads) against map, step_with and forces
         // one after the other (1 thread), over two steps with the particles moved in
         // between: the same populations, cells and forces to the last bit.
-        let units = Units {
-            dx: 1.0,
-            dt: 1.0,
-            rho: 1.0,
-        };
-        let n = 16usize;
-        let mut p = Particles::new();
-        for (x, r) in [
-            ([0.2, 8.0, 8.3], 3.0),
-            ([5.9, 8.1, 8.0], 3.0),
-            ([11.0, 4.5, 12.2], 3.7),
-        ] {
-            let id = p.add(Vec3::new(x[0], x[1], x[2]), r, 1.0, 0);
-            let i = p.index_of(id).unwrap();
-            p.velocity[i] = Vec3::new(0.01, -0.02, 0.005);
-            p.angular_velocity[i] = Vec3::new(0.001, 0.002, -0.003);
-        }
-        let params = lbm::Params {
-            tau: 0.8,
-            collision: lbm::Collision::TRT,
-            force: [1e-5, 0.0, 0.0],
-        };
-        let solver = || {
-            let mut s = lbm::Solver::new(lbm::Geometry::new(n, n, n), params).unwrap();
-            s.initialize(|x, y, z| {
-                let s = (x * 7 + y * 3 + z * 5) as f64;
-                (
-                    1.0,
-                    [0.01 * (0.3 * s).sin(), 0.02 * (0.11 * s).cos(), -0.004],
-                )
-            });
-            s
-        };
+        let units = LATTICE_UNITS;
+        let n = SEAM_N;
+        let mut p = seam_spheres();
+        let solver = || swirling_solver([1e-5, 0.0, 0.0]);
         let pool = |k| {
             std::sync::Arc::new(
                 rayon::ThreadPoolBuilder::new()

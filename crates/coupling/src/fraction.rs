@@ -140,11 +140,8 @@ impl Sampler {
     /// the power of two `h` is exact as a product.
     #[inline(always)]
     fn leaves(&self, x: f64, y: f64, z: f64, l: usize, q: f64) -> f64 {
-        let sq = |a: f64| [(a - q) * (a - q), (a + q) * (a + q)];
-        let (xs, ys, zs) = (sq(x), sq(y), sq(z));
         let (rho, inv_h) = (self.rho[l], (1u64 << l) as f64);
-        let yz = [ys[0] + zs[0], ys[0] + zs[1], ys[1] + zs[0], ys[1] + zs[1]];
-        Self::ramps(xs, yz, rho, inv_h)
+        Self::ramps(squares(x, q), cross_sums(y, z, q), rho, inv_h)
     }
 
     /// The mean of the 8 leaf ramps whose squared distances are `xs[i] + yz[j]`.
@@ -162,14 +159,11 @@ impl Sampler {
     /// [`Sampler::fraction_on`].
     #[inline(always)]
     pub fn row(&self, y: f64, z: f64) -> SampledRow {
-        let q = 0.25;
-        let sq = |a: f64| [(a - q) * (a - q), (a + q) * (a + q)];
-        let (ys, zs) = (sq(y), sq(z));
         SampledRow {
             y,
             z,
             yz2: y * y + z * z,
-            yz: [ys[0] + zs[0], ys[0] + zs[1], ys[1] + zs[0], ys[1] + zs[1]],
+            yz: cross_sums(y, z, DEPTH_1_Q),
         }
     }
 
@@ -193,14 +187,24 @@ impl Sampler {
     /// A cut cell of a row at depth 1 (out of line, as [`Sampler::cut`]).
     #[inline(never)]
     fn cut_on(&self, row: &SampledRow, x: f64) -> f64 {
-        let q = 0.25;
-        Self::ramps(
-            [(x - q) * (x - q), (x + q) * (x + q)],
-            row.yz,
-            self.rho[1],
-            2.0,
-        )
+        Self::ramps(squares(x, DEPTH_1_Q), row.yz, self.rho[1], 2.0)
     }
+}
+
+/// The octants' offset from the centre of a whole cell (side 1): the leaves of depth 1.
+const DEPTH_1_Q: f64 = 0.25;
+
+/// `(a − q)², (a + q)²`.
+#[inline(always)]
+fn squares(a: f64, q: f64) -> [f64; 2] {
+    [(a - q) * (a - q), (a + q) * (a + q)]
+}
+
+/// `(y ∓ q)² + (z ∓ q)²`, the 4 combinations, in the order of the octants.
+#[inline(always)]
+fn cross_sums(y: f64, z: f64, q: f64) -> [f64; 4] {
+    let (ys, zs) = (squares(y, q), squares(z, q));
+    [ys[0] + zs[0], ys[0] + zs[1], ys[1] + zs[0], ys[1] + zs[1]]
 }
 
 /// The squares one row of cells shares ([`Sampler::row`]).
