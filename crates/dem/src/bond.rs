@@ -9,6 +9,8 @@
 //! after a break the pair interacts by Hertz contact only.
 
 use crate::math::{Real, Vec3};
+use crate::rebuild::key;
+use crate::system::DemSystem;
 
 /// Strength and stiffness of the bonds of a system.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -105,4 +107,58 @@ pub struct BreakRecord {
     pub normal_force: Real,
     /// Shear force at failure (N).
     pub shear_force: Real,
+}
+
+impl DemSystem {
+    /// Bonds every pair closer than `r₁ + r₂ + gap` (m) that is not bonded yet; returns
+    /// how many bonds were made.
+    pub fn bond_touching(&mut self, params: &BondParams, gap: Real) -> usize {
+        self.rebuild();
+        let p = &self.particles;
+        let existing: std::collections::HashSet<(u64, u64)> = self
+            .bonds
+            .iter()
+            .filter(|b| b.intact)
+            .map(|b| key(b.i, b.j))
+            .collect();
+        let mut made = 0;
+        for k in 0..self.neighbors.first.len() {
+            let (i, j) = (
+                self.neighbors.first[k] as usize,
+                self.neighbors.second[k] as usize,
+            );
+            let d = (p.position[j] - p.position[i]).norm();
+            let (ri, rj) = (p.radius[i], p.radius[j]);
+            if d <= ri + rj + gap && !existing.contains(&key(p.id[i], p.id[j])) {
+                let area = params.area(ri, rj);
+                let kn = params.modulus * area / (ri + rj);
+                let ks = kn / params.stiffness_ratio;
+                let m_star = p.mass[i] * p.mass[j] / (p.mass[i] + p.mass[j]);
+                let e = self.pair_table
+                    [p.material[i] as usize * self.materials.len() + p.material[j] as usize]
+                    .restitution;
+                let beta = crate::forces::damping_ratio(e);
+                self.bonds.push(Bond {
+                    normal_damping: 2.0 * beta * (m_star * kn).sqrt(),
+                    shear_damping: 2.0 * beta * (m_star * ks).sqrt(),
+                    i: p.id[i],
+                    j: p.id[j],
+                    rest_length: d,
+                    kn,
+                    ks,
+                    max_tension: params.tensile_strength * area,
+                    max_shear: params.shear_strength * area,
+                    shear: Vec3::zeros(),
+                    normal_force: 0.0,
+                    shear_force: 0.0,
+                    intact: true,
+                });
+                made += 1;
+            }
+        }
+        // Refresh the gather tables and the forces so that the new bonds show at once.
+        self.rebuild();
+        self.compute_forces();
+        made
+    }
 }

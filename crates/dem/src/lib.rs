@@ -10,11 +10,15 @@ mod bond;
 pub mod contact;
 mod error;
 mod forces;
+mod id_map;
 mod integrate;
 mod material;
 mod neighbor;
+mod outlet;
 mod packing;
 mod particles;
+mod rebuild;
+mod state;
 mod system;
 mod wall;
 
@@ -28,5 +32,6 @@ pub use packing::{
     generate_observed as generate_packing_observed, random_sample, unbalanced_force_ratio,
 };
 pub use particles::Particles;
-pub use system::{DemParams, DemSystem, RemovalRecord};
+pub use state::DemState;
+pub use system::{DemParams, DemSystem, RemovalRecord, validate};
 pub use wall::{Outlet, Servo, Wall};

@@ -32,6 +32,11 @@ impl NeighborList {
         }
     }
 
+    /// The positions of the last build (the displacements are measured from them).
+    pub fn reference(&self) -> &[Vec3] {
+        &self.reference
+    }
+
     /// Whether some particle moved more than half the skin since the build.
     pub fn needs_rebuild(&self, position: &[Vec3]) -> bool {
         if self.reference.len() != position.len() {

@@ -9,7 +9,7 @@ use std::collections::HashMap;
 use crate::math::{Real, Vec3};
 
 /// The particles of a DEM system.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct Particles {
     /// Stable id of each particle.
     pub id: Vec<u64>,

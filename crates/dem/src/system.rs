@@ -6,33 +6,9 @@
 //! fixed order (no atomics, no locks; bitwise identical for any thread count) — the
 //! second half kick, and the servos update their walls' velocities.
 
-use std::collections::HashMap;
-use std::hash::{BuildHasherDefault, Hasher};
-
-/// A multiply–xorshift hasher for integer keys (the rebuild's id maps): SipHash's
-/// DoS resistance is not needed here and costs a fifth of a rebuild.
-#[derive(Default)]
-pub(crate) struct IdHasher(u64);
-
-impl Hasher for IdHasher {
-    fn finish(&self) -> u64 {
-        self.0
-    }
-    fn write(&mut self, bytes: &[u8]) {
-        for &b in bytes {
-            self.write_u64(b as u64);
-        }
-    }
-    fn write_u64(&mut self, v: u64) {
-        let x = (self.0 ^ v).wrapping_mul(0x9E37_79B9_7F4A_7C15);
-        self.0 = x ^ (x >> 29);
-    }
-}
-
-pub(crate) type IdMap<K, V> = HashMap<K, V, BuildHasherDefault<IdHasher>>;
 use std::sync::Arc;
 
-use crate::bond::{Bond, BondParams, BreakRecord};
+use crate::bond::{Bond, BreakRecord};
 use crate::error::DemError;
 use crate::integrate::{post_force, pre_force};
 use crate::material::{Material, PairParams, rayleigh_time_step};
@@ -154,66 +130,7 @@ impl DemSystem {
         walls: Vec<Wall>,
         params: DemParams,
     ) -> Result<Self, DemError> {
-        let bad = |key: &'static str, v: Real, reason: &str| DemError::InvalidParameter {
-            key,
-            value: v.to_string(),
-            reason: reason.into(),
-        };
-        for m in materials.iter().chain(walls.iter().map(|w| &w.material)) {
-            if !(m.density > 0.0) {
-                return Err(bad("density", m.density, "must be positive (kg/m³)"));
-            }
-            if !(m.young > 0.0) {
-                return Err(bad(
-                    "young",
-                    m.young,
-                    "Young's modulus must be positive (Pa)",
-                ));
-            }
-            if !(m.poisson > -1.0 && m.poisson < 0.5) {
-                return Err(bad(
-                    "poisson",
-                    m.poisson,
-                    "Poisson's ratio must be in (−1, 0.5)",
-                ));
-            }
-            if !(m.friction >= 0.0) {
-                return Err(bad("friction", m.friction, "must be ≥ 0"));
-            }
-            if !(m.restitution > 0.0 && m.restitution <= 1.0) {
-                return Err(bad("restitution", m.restitution, "must be in (0, 1]"));
-            }
-        }
-        if walls.len() > 8 {
-            return Err(bad(
-                "walls",
-                walls.len() as Real,
-                "at most 8 walls (an outlet counts as one)",
-            ));
-        }
-        if !(params.dt > 0.0) {
-            return Err(bad("dt", params.dt, "must be positive (s)"));
-        }
-        let mut rayleigh = Real::INFINITY;
-        for i in 0..particles.len() {
-            let r = particles.radius[i];
-            if !(r > 0.0) {
-                return Err(bad("radius", r, "must be positive (m)"));
-            }
-            let m = particles.material[i] as usize;
-            if m >= materials.len() {
-                return Err(bad("material", m as Real, "no such material"));
-            }
-            rayleigh = rayleigh.min(rayleigh_time_step(r, &materials[m]));
-        }
-        if params.dt > params.safety * rayleigh {
-            return Err(DemError::TimeStep {
-                dt: params.dt,
-                rayleigh,
-                safety: params.safety,
-                limit: params.safety * rayleigh,
-            });
-        }
+        validate(&particles, &materials, &walls, &params)?;
         let nm = materials.len();
         let mut pair_table = Vec::with_capacity(nm * nm);
         for a in &materials {
@@ -310,58 +227,6 @@ impl DemSystem {
         &self.neighbors
     }
 
-    /// Bonds every pair closer than `r₁ + r₂ + gap` (m) that is not bonded yet; returns
-    /// how many bonds were made.
-    pub fn bond_touching(&mut self, params: &BondParams, gap: Real) -> usize {
-        self.rebuild();
-        let p = &self.particles;
-        let existing: std::collections::HashSet<(u64, u64)> = self
-            .bonds
-            .iter()
-            .filter(|b| b.intact)
-            .map(|b| key(b.i, b.j))
-            .collect();
-        let mut made = 0;
-        for k in 0..self.neighbors.first.len() {
-            let (i, j) = (
-                self.neighbors.first[k] as usize,
-                self.neighbors.second[k] as usize,
-            );
-            let d = (p.position[j] - p.position[i]).norm();
-            let (ri, rj) = (p.radius[i], p.radius[j]);
-            if d <= ri + rj + gap && !existing.contains(&key(p.id[i], p.id[j])) {
-                let area = params.area(ri, rj);
-                let kn = params.modulus * area / (ri + rj);
-                let ks = kn / params.stiffness_ratio;
-                let m_star = p.mass[i] * p.mass[j] / (p.mass[i] + p.mass[j]);
-                let e = self.pair_table
-                    [p.material[i] as usize * self.materials.len() + p.material[j] as usize]
-                    .restitution;
-                let beta = crate::forces::damping_ratio(e);
-                self.bonds.push(Bond {
-                    normal_damping: 2.0 * beta * (m_star * kn).sqrt(),
-                    shear_damping: 2.0 * beta * (m_star * ks).sqrt(),
-                    i: p.id[i],
-                    j: p.id[j],
-                    rest_length: d,
-                    kn,
-                    ks,
-                    max_tension: params.tensile_strength * area,
-                    max_shear: params.shear_strength * area,
-                    shear: Vec3::zeros(),
-                    normal_force: 0.0,
-                    shear_force: 0.0,
-                    intact: true,
-                });
-                made += 1;
-            }
-        }
-        // Refresh the gather tables and the forces so that the new bonds show at once.
-        self.rebuild();
-        self.compute_forces();
-        made
-    }
-
     /// Advances one step.
     pub fn step(&mut self) {
         match self.pool.clone() {
@@ -402,172 +267,78 @@ impl DemSystem {
         self.time += dt;
         self.steps += 1;
     }
+}
 
-    fn remove_through_holes(&mut self) {
-        let nw = self.walls.len().max(1);
-        let mut i = 0;
-        while i < self.particles.len() {
-            let x = self.particles.position[i];
-            let gone = self
-                .walls
-                .iter()
-                .any(|w| w.hole.is_some() && w.distance(&x) < 0.0 && w.in_hole(&x));
-            if gone {
-                let p = &self.particles;
-                self.removed.push(RemovalRecord {
-                    time: self.time,
-                    id: p.id[i],
-                    mass: p.mass[i],
-                    position: x,
-                    velocity: p.velocity[i],
-                });
-                self.particles.swap_remove(i);
-                // Keep the per-particle wall rows aligned with the particles.
-                let last = self.particles.len();
-                for w in 0..nw {
-                    self.wall_springs.swap(i * nw + w, last * nw + w);
-                }
-                for w in 0..nw {
-                    self.wall_out.swap(i * nw + w, last * nw + w);
-                }
-                self.wall_touch.swap(i, last);
-                self.wall_near.swap(i, last);
-                self.wall_springs.truncate(last * nw);
-                self.wall_out.truncate(last * nw);
-                self.wall_touch.truncate(last);
-                self.wall_near.truncate(last);
-                self.dirty = true;
-            } else {
-                i += 1;
-            }
+/// Checks a system's parts before it is built: meaningful materials (the particles' and
+/// the walls'), radii and material indices, at most 8 walls, and a time step within
+/// `safety ×` the Rayleigh step of the smallest particle. Returns that Rayleigh step
+/// (infinite without particles). [`DemSystem::new`] calls it; a case can call it alone,
+/// without building the neighbour list and the first forces.
+pub fn validate(
+    particles: &Particles,
+    materials: &[Material],
+    walls: &[Wall],
+    params: &DemParams,
+) -> Result<Real, DemError> {
+    let bad = |key: &'static str, v: Real, reason: &str| DemError::InvalidParameter {
+        key,
+        value: v.to_string(),
+        reason: reason.into(),
+    };
+    for m in materials.iter().chain(walls.iter().map(|w| &w.material)) {
+        if !(m.density > 0.0) {
+            return Err(bad("density", m.density, "must be positive (kg/m³)"));
         }
-    }
-
-    /// Rebuilds the Verlet list, carries the tangential springs over by particle ids,
-    /// and rebuilds the gather tables.
-    fn rebuild(&mut self) {
-        let p = &self.particles;
-        let mut old: IdMap<(u64, u64), Vec3> = IdMap::default();
-        for (k, s) in self.springs.iter().enumerate() {
-            if *s != Vec3::zeros() {
-                old.insert(self.pair_ids[k], *s);
-            }
-        }
-        self.neighbors.build(&p.position, &p.radius);
-        let np = self.neighbors.first.len();
-        let bond_of: IdMap<(u64, u64), u32> = self
-            .bonds
-            .iter()
-            .enumerate()
-            .filter(|(_, b)| b.intact)
-            .map(|(k, b)| (key(b.i, b.j), k as u32))
-            .collect();
-        self.springs.clear();
-        self.pair_bond.clear();
-        self.pair_coef.clear();
-        let nm = self.materials.len();
-        self.pair_ids.clear();
-        for k in 0..np {
-            let (a, b) = (
-                self.neighbors.first[k] as usize,
-                self.neighbors.second[k] as usize,
-            );
-            let kk = key(p.id[a], p.id[b]);
-            self.springs
-                .push(old.get(&kk).copied().unwrap_or_else(Vec3::zeros));
-            self.pair_bond
-                .push(bond_of.get(&kk).copied().unwrap_or(NO_BOND));
-            let (ri, rj) = (p.radius[a], p.radius[b]);
-            self.pair_coef.push(crate::contact::Coefficients::new(
-                &self.pair_table[p.material[a] as usize * nm + p.material[b] as usize],
-                ri * rj / (ri + rj),
-                p.mass[a] * p.mass[b] / (p.mass[a] + p.mass[b]),
+        if !(m.young > 0.0) {
+            return Err(bad(
+                "young",
+                m.young,
+                "Young's modulus must be positive (Pa)",
             ));
-            self.pair_ids.push(kk);
         }
-        self.pair_out.resize(np, PairOut::default());
-        let rolling = self.pair_coef.iter().any(|c| c.rolling > 0.0);
-        self.pair_rolling.clear();
-        if rolling {
-            self.pair_rolling.resize(np, Vec3::zeros());
+        if !(m.poisson > -1.0 && m.poisson < 0.5) {
+            return Err(bad(
+                "poisson",
+                m.poisson,
+                "Poisson's ratio must be in (−1, 0.5)",
+            ));
         }
-        let n = p.len();
-        let pairs: Vec<[u32; 2]> = self
-            .neighbors
-            .first
-            .iter()
-            .zip(&self.neighbors.second)
-            .map(|(&a, &b)| [a, b])
-            .collect();
-        let (s, inc) = incidence(n, &pairs);
-        self.incidence_start = s;
-        self.incidence = inc;
-        self.bond_index = self
-            .bonds
-            .iter()
-            .map(|b| match (p.index_of(b.i), p.index_of(b.j)) {
-                (Some(i), Some(j)) if b.intact => [i as u32, j as u32],
-                _ => [u32::MAX, u32::MAX],
-            })
-            .collect();
-        let (s, inc) = incidence(n, &self.bond_index);
-        self.bond_incidence_start = s;
-        self.bond_incidence = inc;
-        self.bond_out.resize(self.bonds.len(), PairOut::default());
-        let nw = self.walls.len().max(1);
-        self.wall_springs.resize(n * nw, Vec3::zeros());
-        self.wall_out.resize(n * nw, (Vec3::zeros(), 0.0));
-        self.wall_touch.resize(n, 0);
-        let skin = self.neighbors.skin;
-        let walls = &self.walls;
-        self.wall_near = (0..n)
-            .map(|i| {
-                let (x, r) = (p.position[i], p.radius[i]);
-                walls.iter().enumerate().fold(0u8, |m, (w, wall)| {
-                    if wall.distance(&x) < r + skin {
-                        m | (1 << w)
-                    } else {
-                        m
-                    }
-                })
-            })
-            .collect();
-        self.wall_reference = self.walls.iter().map(|w| w.point).collect();
-        self.dirty = false;
-    }
-}
-
-/// Key of a pair of ids, smaller first.
-#[inline]
-pub(crate) fn key(a: u64, b: u64) -> (u64, u64) {
-    if a <= b { (a, b) } else { (b, a) }
-}
-
-/// Per-particle lists, in item order, of `item << 1 | side` for items joining two
-/// particles (`[u32::MAX; 2]` items are skipped): the fixed-order gather tables.
-fn incidence(n: usize, items: &[[u32; 2]]) -> (Vec<u32>, Vec<u32>) {
-    let mut count = vec![0u32; n + 1];
-    for it in items {
-        if it[0] == u32::MAX {
-            continue;
+        if !(m.friction >= 0.0) {
+            return Err(bad("friction", m.friction, "must be ≥ 0"));
         }
-        count[it[0] as usize + 1] += 1;
-        count[it[1] as usize + 1] += 1;
-    }
-    for i in 0..n {
-        count[i + 1] += count[i];
-    }
-    let mut fill = count.clone();
-    let mut out = vec![0u32; count[n] as usize];
-    for (k, it) in items.iter().enumerate() {
-        if it[0] == u32::MAX {
-            continue;
-        }
-        for side in 0..2 {
-            let p = it[side] as usize;
-            out[fill[p] as usize] = ((k as u32) << 1) | side as u32;
-            fill[p] += 1;
+        if !(m.restitution > 0.0 && m.restitution <= 1.0) {
+            return Err(bad("restitution", m.restitution, "must be in (0, 1]"));
         }
     }
-    (count, out)
+    if walls.len() > 8 {
+        return Err(bad(
+            "walls",
+            walls.len() as Real,
+            "at most 8 walls (an outlet counts as one)",
+        ));
+    }
+    if !(params.dt > 0.0) {
+        return Err(bad("dt", params.dt, "must be positive (s)"));
+    }
+    let mut rayleigh = Real::INFINITY;
+    for i in 0..particles.len() {
+        let r = particles.radius[i];
+        if !(r > 0.0) {
+            return Err(bad("radius", r, "must be positive (m)"));
+        }
+        let m = particles.material[i] as usize;
+        if m >= materials.len() {
+            return Err(bad("material", m as Real, "no such material"));
+        }
+        rayleigh = rayleigh.min(rayleigh_time_step(r, &materials[m]));
+    }
+    if params.dt > params.safety * rayleigh {
+        return Err(DemError::TimeStep {
+            dt: params.dt,
+            rayleigh,
+            safety: params.safety,
+            limit: params.safety * rayleigh,
+        });
+    }
+    Ok(rayleigh)
 }

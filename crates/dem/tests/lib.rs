@@ -699,3 +699,50 @@ fn rolling_resistance_decelerates_a_twisting_pair_and_a_rolling_sphere() {
     let exact = v0 - 5.0 / 7.0 * mu_r * g * t;
     assert!((v / exact - 1.0).abs() < 0.02, "rolling {v} vs {exact}");
 }
+
+#[test]
+fn an_exported_state_continues_bit_for_bit_in_a_fresh_system() {
+    // Bonds that break under a strong gravity, a hole in the floor that grains leave
+    // through, a servo on the lid: every kind of history a state has to carry.
+    let build = || {
+        let mut sys = boxed(6, 0.5, 0.45, 2000.0, Some(2e3));
+        let r = 5e-4;
+        let c = 3.0 * 2.05 * r;
+        sys.walls[4].hole = Some((Vec3::new(c, c, 0.0), 2.5 * r));
+        sys.bond_touching(&BondParams::new(3e2, 1e8), 2e-5);
+        sys
+    };
+    let n = 1500;
+    let mut whole = build();
+    whole.run(n);
+    let half = whole.export_state();
+    let mut resumed = build();
+    resumed.import_state(&half).unwrap();
+    assert_eq!(
+        resumed.export_state(),
+        half,
+        "import then export is the identity"
+    );
+    whole.run(n);
+    resumed.run(n);
+    let (a, b) = (whole.export_state(), resumed.export_state());
+    eprintln!(
+        "round trip: {} removed, {} bonds broken, {} builds",
+        a.removed.len(),
+        a.breaks.len(),
+        a.builds
+    );
+    assert!(!a.removed.is_empty() && !a.breaks.is_empty());
+    let bits = |v: &[Vec3]| -> Vec<u64> {
+        v.iter()
+            .flat_map(|x| x.iter().map(|c| c.to_bits()))
+            .collect()
+    };
+    assert_eq!(bits(&a.particles.position), bits(&b.particles.position));
+    assert_eq!(
+        bits(&a.particles.angular_velocity),
+        bits(&b.particles.angular_velocity)
+    );
+    assert_eq!(a, b);
+    assert_eq!(whole.contacts(), resumed.contacts());
+}

@@ -87,6 +87,23 @@ pub struct FluidSums {
     pub first_bad: Option<usize>,
 }
 
+/// What a [`Solver`] holds that a freshly built one on the same geometry and parameters
+/// does not: the populations as stored, the parity of the AA pattern and the step count.
+/// [`Solver::export_state`] and [`Solver::import_state`] round-trip it bit for bit (the
+/// base of checkpoints, docs/architecture.md).
+#[derive(Clone, Debug, PartialEq)]
+pub struct SolverState {
+    /// Time steps done.
+    pub step: u64,
+    /// The AA pattern's parity: `false` after an even number of steps (populations at
+    /// their own node), `true` after an odd one (each `f_a` stored at the neighbour along
+    /// `−c_a` under the opposite direction).
+    pub swapped: bool,
+    /// The stored populations, direction-major and unpadded: `populations[a * n + node]`
+    /// for the 19 directions and the `n` nodes, x fastest.
+    pub populations: Vec<Real>,
+}
+
 /// A D3Q19 lattice-Boltzmann solver on a fixed geometry.
 pub struct Solver {
     geometry: Geometry,
@@ -165,6 +182,43 @@ impl Solver {
         }
         self.swapped = false;
         self.step = 0;
+    }
+
+    /// The state a checkpoint holds ([`SolverState`]).
+    pub fn export_state(&self) -> SolverState {
+        let n = self.geometry.len();
+        let stride = self.f.stride();
+        let raw = self.f.as_slice();
+        let mut populations = Vec::with_capacity(Q * n);
+        for a in 0..Q {
+            populations.extend_from_slice(&raw[a * stride..a * stride + n]);
+        }
+        SolverState {
+            step: self.step,
+            swapped: self.swapped,
+            populations,
+        }
+    }
+
+    /// Restores a state exported from a solver on the same geometry and parameters;
+    /// the next step continues bit for bit as that solver would have.
+    pub fn import_state(&mut self, state: &SolverState) -> Result<(), LbmError> {
+        let n = self.geometry.len();
+        if state.populations.len() != Q * n {
+            return Err(LbmError::InvalidParameter {
+                key: "populations",
+                value: state.populations.len().to_string(),
+                reason: format!("a state of this lattice holds {Q} × {n} = {} values", Q * n),
+            });
+        }
+        let stride = self.f.stride();
+        let raw = self.f.as_mut_slice();
+        for a in 0..Q {
+            raw[a * stride..a * stride + n].copy_from_slice(&state.populations[a * n..(a + 1) * n]);
+        }
+        self.step = state.step;
+        self.swapped = state.swapped;
+        Ok(())
     }
 
     /// Advances one time step (collision and streaming).
@@ -642,6 +696,39 @@ mod tests {
                 .zip(&u2)
                 .all(|(a, b)| (0..3).all(|d| a[d].to_bits() == b[d].to_bits()))
         );
+    }
+
+    #[test]
+    fn exported_state_continues_bit_for_bit_at_either_parity() {
+        let params = Params {
+            tau: 0.7,
+            collision: Collision::TRT,
+            force: [1e-5, 0.0, 0.0],
+        };
+        for n in [6, 7] {
+            let mut whole = Solver::new(test_geometry(), params).unwrap();
+            whole.initialize(initial);
+            whole.run(n);
+            let state = whole.export_state();
+            assert_eq!(state.swapped, n % 2 == 1);
+            let mut resumed = Solver::new(test_geometry(), params).unwrap();
+            resumed.import_state(&state).unwrap();
+            assert_eq!(resumed.export_state(), state);
+            whole.run(n);
+            resumed.run(n);
+            assert_eq!(resumed.time_step(), 2 * n);
+            let (a, b) = (whole.export_state(), resumed.export_state());
+            assert!(
+                a.populations
+                    .iter()
+                    .zip(&b.populations)
+                    .all(|(x, y)| x.to_bits() == y.to_bits())
+            );
+        }
+        let mut s = Solver::new(test_geometry(), params).unwrap();
+        let mut short = s.export_state();
+        short.populations.pop();
+        assert!(s.import_state(&short).is_err());
     }
 
     #[test]
