@@ -57,7 +57,55 @@ pub enum RunError {
         /// The cause.
         message: String,
     },
-    /// The solver became unstable or left its range.
+    /// The lattice-Boltzmann solver refused its parameters or state.
     #[error("solver stopped: {0}")]
-    Solver(String),
+    Lbm(#[from] lbm::LbmError),
+    /// The DEM refused its parameters or state.
+    #[error("solver stopped: {0}")]
+    Dem(#[from] dem::DemError),
+    /// The coupling refused its parameters, or a particle outran it.
+    #[error("solver stopped: {0}")]
+    Coupling(#[from] coupling::CouplingError),
+    /// The state became non-finite or left the range the model is valid in.
+    #[error("solver stopped at step {step}: {what} at {place}; {hint}")]
+    Unstable {
+        /// The step at which it was found.
+        step: u64,
+        /// What went wrong (e.g. `lattice Mach number 0.31 > lattice.max_mach = 0.1`).
+        what: String,
+        /// Where: a node `(x, y, z)` or a particle id.
+        place: String,
+        /// The likely cause and the keys to change.
+        hint: String,
+    },
+    /// An exported state does not fit the case it is imported into.
+    #[error("cannot import the state: {0}")]
+    State(String),
+    /// The run was stopped (Ctrl-C or a stop flag) before it could start.
+    #[error("stopped {0}")]
+    Stopped(String),
+    /// The worker threads could not be started.
+    #[error("cannot start {threads} threads: {message}")]
+    Threads {
+        /// Threads asked for.
+        threads: usize,
+        /// The cause.
+        message: String,
+    },
+}
+
+impl RunError {
+    /// The variant's name, for bindings that map variants to exception classes.
+    pub fn variant(&self) -> &'static str {
+        match self {
+            RunError::Case(_) => "Case",
+            RunError::OutputExists(_) => "OutputExists",
+            RunError::Output { .. } => "Output",
+            RunError::Lbm(_) | RunError::Dem(_) | RunError::Coupling(_) => "Solver",
+            RunError::Unstable { .. } => "Unstable",
+            RunError::State(_) => "State",
+            RunError::Stopped(_) => "Stopped",
+            RunError::Threads { .. } => "Threads",
+        }
+    }
 }

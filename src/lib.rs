@@ -6,19 +6,22 @@
 
 pub mod analysis;
 pub mod case;
+pub mod driver;
+pub mod engine;
 pub mod error;
+pub mod kinds;
 pub mod output;
 pub mod reference;
-pub mod runner;
 pub mod simulation;
 pub mod structure;
 pub mod units;
 
-pub use case::{Case, CaseSpec};
+pub use case::Case;
 pub use coupling;
 pub use dem;
+pub use driver::{RunOptions, RunOutcome, RunProgress, run};
+pub use engine::State;
 pub use error::{CaseError, RunError};
 pub use lbm;
 pub use network;
-pub use runner::{RunOptions, RunOutcome, RunProgress, run};
 pub use simulation::{FluidState, Simulation};

@@ -36,4 +36,5 @@ mod cases {
     mod network;
     mod output;
     mod simulation;
+    mod state;
 }

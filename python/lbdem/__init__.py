@@ -10,7 +10,10 @@ with the GIL released, and read the results (HDF5, with h5py) as numpy arrays.
     print(res.summary["permeability_m2"], res.timeseries()["permeability_m2"][-1])
 
 Errors: :class:`LbdemError`, with :class:`CaseError` (a bad case or parameter; the
-message names the key and the fix) and :class:`SolverError` (a failed run).
+message names the key and the fix) and :class:`SolverError` (a failed run), whose
+subclasses say why: :class:`UnstableError` (the state left the model's range; the step,
+the place and the keys to change), :class:`OutputError` and :class:`OutputExistsError`,
+:class:`StateError` (an exported state that does not fit) and :class:`StoppedError`.
 """
 
 from __future__ import annotations
@@ -24,7 +27,17 @@ from typing import Any, Dict, Mapping, Optional, Union
 import numpy as np
 
 from . import _lbdem
-from ._lbdem import KINDS, CaseError, LbdemError, SolverError
+from ._lbdem import (
+    KINDS,
+    CaseError,
+    LbdemError,
+    OutputError,
+    OutputExistsError,
+    SolverError,
+    StateError,
+    StoppedError,
+    UnstableError,
+)
 from .results import Results
 
 __all__ = [
@@ -36,6 +49,11 @@ __all__ = [
     "Results",
     "Simulation",
     "SolverError",
+    "UnstableError",
+    "OutputError",
+    "OutputExistsError",
+    "StateError",
+    "StoppedError",
     "network_metrics",
     "permeability",
     "run",
@@ -213,6 +231,18 @@ class Simulation:
     @property
     def kind(self) -> str:
         return self._inner.kind
+
+    def export_state(self) -> "_lbdem.State":
+        """The state a checkpoint holds (an opaque object): the fluid's populations, the
+        particles with their contact history, bonds, walls and records."""
+        return self._inner.export_state()
+
+    def import_state(self, state: "_lbdem.State") -> "Simulation":
+        """Restores a state exported from a simulation of the same case; the next steps
+        continue bit for bit as that simulation's would. Raises :class:`StateError` for
+        a state of another kind of system. Returns the simulation."""
+        self._inner.import_state(state)
+        return self
 
     @property
     def steps(self) -> int:

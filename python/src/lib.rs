@@ -30,9 +30,54 @@ create_exception!(
     LbdemError,
     "A run failed (instability, output), with the step and place."
 );
+create_exception!(
+    _lbdem,
+    UnstableError,
+    SolverError,
+    "The state became non-finite or left the model's range; the message names the step, the place and the keys to change."
+);
+create_exception!(
+    _lbdem,
+    OutputError,
+    SolverError,
+    "Results could not be written."
+);
+create_exception!(
+    _lbdem,
+    OutputExistsError,
+    OutputError,
+    "The output directory exists (pass force=True to overwrite it)."
+);
+create_exception!(
+    _lbdem,
+    StateError,
+    SolverError,
+    "An exported state does not fit the case it is imported into."
+);
+create_exception!(
+    _lbdem,
+    StoppedError,
+    SolverError,
+    "Stopped (Ctrl-C) before the work was done."
+);
 
 fn case_err(e: impl std::fmt::Display) -> PyErr {
     CaseError::new_err(e.to_string())
+}
+
+/// The exception class of each `RunError` variant.
+fn run_err(e: lbdem::RunError) -> PyErr {
+    use lbdem::RunError as E;
+    let msg = e.to_string();
+    match e {
+        E::Case(_) => CaseError::new_err(msg),
+        E::Unstable { .. } => UnstableError::new_err(msg),
+        E::OutputExists(_) => OutputExistsError::new_err(msg),
+        E::Output { .. } => OutputError::new_err(msg),
+        E::State(_) => StateError::new_err(msg),
+        E::Stopped(_) => StoppedError::new_err(msg),
+        E::Lbm(_) | E::Dem(_) | E::Coupling(_) | E::Threads { .. } => SolverError::new_err(msg),
+    }
 }
 
 /// A parsed and validated case.
@@ -153,7 +198,7 @@ fn run(
     report(py)?;
     match result {
         Ok(outcome) => Ok(serde_json::Value::Object(outcome.summary).to_string()),
-        Err(e) => Err(SolverError::new_err(e.to_string())),
+        Err(e) => Err(run_err(e)),
     }
 }
 
@@ -284,10 +329,6 @@ fn degrees<'py>(
     Ok((PyArray1::from_vec(py, ids), PyArray1::from_vec(py, deg)))
 }
 
-fn solver_err(e: impl std::fmt::Display) -> PyErr {
-    SolverError::new_err(e.to_string())
-}
-
 /// `v` (3 per row) as an `(n, 3)` array.
 fn rows3<'py>(py: Python<'py>, v: &[lbdem::dem::math::Vec3]) -> PyResult<Bound<'py, PyAny>> {
     let flat: Vec<f64> = v.iter().flat_map(|x| [x.x, x.y, x.z]).collect();
@@ -298,6 +339,12 @@ fn rows3<'py>(py: Python<'py>, v: &[lbdem::dem::math::Vec3]) -> PyResult<Bound<'
 
 fn column<'py, T: numpy::Element>(py: Python<'py>, v: Vec<T>) -> Bound<'py, PyAny> {
     PyArray1::from_vec(py, v).into_any()
+}
+
+/// An exported simulation state (opaque): what a checkpoint holds.
+#[pyclass(module = "lbdem._lbdem", name = "State", frozen)]
+struct PyState {
+    state: lbdem::State,
 }
 
 /// A case built and ready to step: `lbdem.Simulation` wraps it.
@@ -322,7 +369,7 @@ impl PySimulation {
             &mut |_| Ok(()),
             move || lbdem::Simulation::new_until(&job, threads, &flag),
         )?
-        .map_err(solver_err)?;
+        .map_err(run_err)?;
         Ok(Self { sim })
     }
 
@@ -336,7 +383,7 @@ impl PySimulation {
             let k = chunk.min(left);
             let sim = &mut self.sim;
             let t0 = std::time::Instant::now();
-            py.detach(|| sim.step(k)).map_err(solver_err)?;
+            py.detach(|| sim.step(k)).map_err(run_err)?;
             left -= k;
             py.check_signals()?;
             // Chunks of about 0.1 s: responsive to Ctrl-C, cheap to check.
@@ -351,6 +398,19 @@ impl PySimulation {
     #[getter]
     fn kind(&self) -> &'static str {
         self.sim.kind()
+    }
+
+    /// The state a checkpoint holds (populations, particles, contact history, …).
+    fn export_state(&self) -> PyState {
+        PyState {
+            state: self.sim.export_state(),
+        }
+    }
+
+    /// Restores a state exported from a simulation of the same case; the next steps
+    /// continue bit for bit.
+    fn import_state(&mut self, state: &PyState) -> PyResult<()> {
+        self.sim.import_state(&state.state).map_err(run_err)
     }
 
     /// Steps done.
@@ -480,6 +540,7 @@ fn version() -> &'static str {
 fn _lbdem(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyCase>()?;
     m.add_class::<PySimulation>()?;
+    m.add_class::<PyState>()?;
     m.add_function(wrap_pyfunction!(run, m)?)?;
     m.add_function(wrap_pyfunction!(network_metrics, m)?)?;
     m.add_function(wrap_pyfunction!(degrees, m)?)?;
@@ -488,6 +549,11 @@ fn _lbdem(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("LbdemError", py.get_type::<LbdemError>())?;
     m.add("CaseError", py.get_type::<CaseError>())?;
     m.add("SolverError", py.get_type::<SolverError>())?;
-    m.add("KINDS", lbdem::case::KINDS.to_vec())?;
+    m.add("UnstableError", py.get_type::<UnstableError>())?;
+    m.add("OutputError", py.get_type::<OutputError>())?;
+    m.add("OutputExistsError", py.get_type::<OutputExistsError>())?;
+    m.add("StateError", py.get_type::<StateError>())?;
+    m.add("StoppedError", py.get_type::<StoppedError>())?;
+    m.add("KINDS", lbdem::case::kinds())?;
     Ok(())
 }

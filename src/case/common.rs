@@ -188,6 +188,12 @@ impl Default for RunSection {
 }
 
 impl RunSection {
+    /// Caps the run at `steps` steps (and checks at least that often).
+    pub fn limit_steps(&mut self, steps: u64) {
+        self.max_steps = self.max_steps.min(steps);
+        self.check_interval = self.check_interval.min(steps.max(1));
+    }
+
     pub(crate) fn validate(&self, ctx: &Context) -> Result<(), CaseError> {
         validate_run_control(ctx, self.max_steps, self.check_interval, self.tolerance)?;
         if let Some(f) = self.force_lattice

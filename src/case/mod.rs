@@ -4,23 +4,33 @@
 //! the key. After parsing, every kind validates its values and derives its lattice
 //! parameters; an error names the key path, its line, what is allowed and the fix.
 
-mod channel;
 mod common;
-mod particles;
-mod permeability;
-mod suspension;
+mod sections;
 
-pub use channel::{ChannelCase, ChannelSection, ChannelShape};
-pub use common::{CollisionName, Derived, FluidSection, LatticeSection, RunSection};
-pub use particles::{
-    BondsSection, CompactionSection, DemCase, DemRunSection, MaterialSection, PackingCase,
-    ParticleEntry, SampleSection, WallEntry,
+pub use crate::kinds::channel::{ChannelCase, ChannelSection, ChannelSetup, ChannelShape};
+pub use crate::kinds::dem::{DemCase, DemRunSection, DemSetup, ParticleEntry, WallEntry};
+pub use crate::kinds::fixed_sphere_drag::{
+    DragDomain, DragFlow, DragSetup, FixedSphere, FixedSphereDragCase,
 };
-pub use permeability::{PermeabilityCase, PermeabilitySetup, StructureSection, StructureType};
-pub use suspension::{
-    CouplingSection, DragDomain, DragFlow, DragSetup, Enclosure, FixedSphere, FixedSphereDragCase,
-    Placement, SettlingDomain, SettlingRun, SettlingSetup, SettlingSphereCase, SphereSection,
-    WeightingName, schiller_naumann_speed,
+pub use crate::kinds::packing::{BondsSection, CompactionSection, ConfinementName, PackingCase};
+pub use crate::kinds::permeability::{
+    PermeabilityCase, PermeabilitySetup, StructureSection, StructureType,
+};
+pub use crate::kinds::settling_sphere::{
+    Enclosure, Placement, SettlingDomain, SettlingRun, SettlingSetup, SettlingSphereCase,
+    SphereSection, schiller_naumann_speed,
+};
+pub use common::{
+    CollisionName, Derived, DerivedEntry, FluidSection, LatticeSection, RunSection,
+    estimated_memory_bytes,
+};
+pub(crate) use common::{
+    cells, default_check_interval, default_max_steps, default_tolerance, positive,
+    validate_run_control,
+};
+pub use sections::{
+    CouplingSection, DistributionName, MaterialSection, SampleSection, SurfacePointName,
+    WeightingName,
 };
 
 use std::path::{Path, PathBuf};
@@ -28,16 +38,12 @@ use std::path::{Path, PathBuf};
 use serde::de::DeserializeOwned;
 
 use crate::error::CaseError;
+use crate::kinds::{Kind, Parsed, ParsedCase, REGISTRY};
 
-/// The case kinds this version runs.
-pub const KINDS: [&str; 6] = [
-    "channel",
-    "dem",
-    "fixed_sphere_drag",
-    "packing",
-    "permeability",
-    "settling_sphere",
-];
+/// The case kinds this version runs (the names of [`crate::kinds::REGISTRY`]).
+pub fn kinds() -> Vec<&'static str> {
+    crate::kinds::names().collect()
+}
 
 /// A parsed and validated case file.
 #[derive(Clone, Debug)]
@@ -46,25 +52,8 @@ pub struct Case {
     pub path: Option<PathBuf>,
     /// The file's text, as run.
     pub source: String,
-    /// The case itself.
-    pub spec: CaseSpec,
-}
-
-/// One case, by kind.
-#[derive(Clone, Debug)]
-pub enum CaseSpec {
-    /// Body-force-driven flow between plates or in a square duct.
-    Channel(ChannelCase),
-    /// Single-phase permeability of a periodic structure.
-    Permeability(PermeabilityCase),
-    /// A compacted (and bonded) sphere packing.
-    Packing(PackingCase),
-    /// A DEM-only scenario.
-    Dem(DemCase),
-    /// A sphere settling in fluid between walls or in a closed box.
-    SettlingSphere(SettlingSphereCase),
-    /// A held (optionally spinning) sphere in a periodic box of fluid.
-    FixedSphereDrag(FixedSphereDragCase),
+    /// The case of its kind, validated, with what validation derived.
+    pub(crate) kind: Box<dyn ParsedCase>,
 }
 
 impl Case {
@@ -89,93 +78,34 @@ impl Case {
             }
             None => return Err(ctx.invalid("kind", "(missing)".into(), kinds_reason())),
         };
-        let spec = match kind.as_str() {
-            "channel" => {
-                let c: ChannelCase = ctx.deserialize()?;
-                c.validate(&ctx)?;
-                CaseSpec::Channel(c)
-            }
-            "permeability" => {
-                let c: PermeabilityCase = ctx.deserialize()?;
-                c.validate(&ctx)?;
-                CaseSpec::Permeability(c)
-            }
-            "packing" => {
-                let c: PackingCase = ctx.deserialize()?;
-                c.validate(&ctx)?;
-                CaseSpec::Packing(c)
-            }
-            "dem" => {
-                let c: DemCase = ctx.deserialize()?;
-                c.validate(&ctx)?;
-                CaseSpec::Dem(c)
-            }
-            "settling_sphere" => {
-                let c: SettlingSphereCase = ctx.deserialize()?;
-                c.validate(&ctx)?;
-                CaseSpec::SettlingSphere(c)
-            }
-            "fixed_sphere_drag" => {
-                let c: FixedSphereDragCase = ctx.deserialize()?;
-                c.validate(&ctx)?;
-                CaseSpec::FixedSphereDrag(c)
-            }
-            other => return Err(ctx.invalid("kind", format!("\"{other}\""), kinds_reason())),
+        let Some(registration) = REGISTRY.iter().find(|r| r.name == kind) else {
+            return Err(ctx.invalid("kind", format!("\"{kind}\""), kinds_reason()));
         };
         Ok(Self {
             path: path.map(Path::to_path_buf),
             source: source.to_string(),
-            spec,
+            kind: registration.parse(&ctx)?,
         })
     }
 
     /// The `kind` string.
     pub fn kind(&self) -> &'static str {
-        match self.spec {
-            CaseSpec::Channel(_) => "channel",
-            CaseSpec::Permeability(_) => "permeability",
-            CaseSpec::Packing(_) => "packing",
-            CaseSpec::Dem(_) => "dem",
-            CaseSpec::SettlingSphere(_) => "settling_sphere",
-            CaseSpec::FixedSphereDrag(_) => "fixed_sphere_drag",
-        }
+        self.kind.name()
     }
 
     /// Every derived parameter, in SI and lattice units.
     pub fn derived(&self) -> Derived {
-        match &self.spec {
-            CaseSpec::Channel(c) => c.derived(),
-            CaseSpec::Permeability(c) => c.derived(&self.context()),
-            CaseSpec::Packing(c) => c.derived(),
-            CaseSpec::Dem(c) => c.derived(),
-            CaseSpec::SettlingSphere(c) => c.derived(),
-            CaseSpec::FixedSphereDrag(c) => c.derived(),
-        }
+        self.kind.derived()
     }
 
     /// Caps the run at `steps` time steps (`run.max_steps`), e.g. to smoke-test a case.
     pub fn limit_steps(&mut self, steps: u64) {
-        let run = match &mut self.spec {
-            CaseSpec::Channel(c) => &mut c.run,
-            CaseSpec::Permeability(c) => &mut c.run,
-            CaseSpec::FixedSphereDrag(c) => &mut c.run,
-            CaseSpec::SettlingSphere(c) => {
-                c.run.max_steps = c.run.max_steps.min(steps);
-                c.run.check_interval = c.run.check_interval.min(steps.max(1));
-                return;
-            }
-            CaseSpec::Packing(c) => {
-                c.compaction.max_steps = c.compaction.max_steps.min(steps);
-                return;
-            }
-            CaseSpec::Dem(c) => {
-                let dt = c.system().map(|s| s.params.dt).unwrap_or(c.run.duration);
-                c.run.duration = c.run.duration.min(steps as f64 * dt);
-                return;
-            }
-        };
-        run.max_steps = run.max_steps.min(steps);
-        run.check_interval = run.check_interval.min(steps.max(1));
+        self.kind.limit_steps(steps);
+    }
+
+    /// The case of kind `K` and its setup, if it is of that kind.
+    pub fn of_kind<K: Kind>(&self) -> Option<&Parsed<K>> {
+        self.kind.as_any().downcast_ref::<Parsed<K>>()
     }
 
     /// Resolves a file name given in the case against the case file's folder.
@@ -191,18 +121,22 @@ impl Case {
 fn kinds_reason() -> String {
     format!(
         "must be one of {}",
-        KINDS.map(|k| format!("\"{k}\"")).join(", ")
+        crate::kinds::names()
+            .map(|k| format!("\"{k}\""))
+            .collect::<Vec<_>>()
+            .join(", ")
     )
 }
 
 /// The text of a case and its name, for errors that point into it.
-pub(crate) struct Context<'a> {
+pub struct Context<'a> {
     source: &'a str,
     path: Option<&'a Path>,
 }
 
 impl<'a> Context<'a> {
-    pub(crate) fn new(source: &'a str, path: Option<&'a Path>) -> Self {
+    /// The context of `source`, read from `path`.
+    pub fn new(source: &'a str, path: Option<&'a Path>) -> Self {
         Self { source, path }
     }
 
@@ -219,7 +153,7 @@ impl<'a> Context<'a> {
         }
     }
 
-    fn deserialize<T: DeserializeOwned>(&self) -> Result<T, CaseError> {
+    pub(crate) fn deserialize<T: DeserializeOwned>(&self) -> Result<T, CaseError> {
         toml::from_str(self.source).map_err(|e| self.syntax(e))
     }
 

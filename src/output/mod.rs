@@ -5,6 +5,7 @@
 //! `kind`, `case_toml`; `/units` with `dx_m`, `dt_s`, `rho_kg_m3`; `/fluid/{velocity,
 //! density, solid}` for the final state; `/timeseries/<name>` beside `/timeseries/time_s`.
 
+mod dem_state;
 #[cfg(feature = "hdf5")]
 mod hdf5_file;
 #[cfg(feature = "hdf5")]
@@ -19,6 +20,8 @@ use std::path::{Path, PathBuf};
 use serde_json::{Map, Value};
 
 use crate::error::RunError;
+
+pub(crate) use dem_state::write_dem_state;
 
 /// Name of the copy of the case file in the output directory.
 pub const CASE_FILE: &str = "case.toml";

@@ -9,10 +9,12 @@
 
 mod coupler;
 mod fraction;
+mod held;
 mod system;
 pub mod units;
 
 pub use coupler::{Coupler, CouplerParams, SurfacePoint, Weighting};
 pub use fraction::{SampledRow, Sampler, cell_fraction};
-pub use system::{CoupledSystem, CouplingError};
+pub use held::{HeldState, HeldSystem};
+pub use system::{CoupledState, CoupledSystem, CouplingError};
 pub use units::Units;

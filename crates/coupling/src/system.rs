@@ -1,8 +1,9 @@
 //! The coupled LBM–DEM step, written once (DESIGN.md, "Data flow of one coupled step").
 
+use dem::DemState;
 use dem::DemSystem;
 use dem::math::Vec3;
-use lbm::Solver;
+use lbm::{Solver, SolverState};
 
 use crate::coupler::Coupler;
 
@@ -34,6 +35,21 @@ pub enum CouplingError {
         /// The lattice step.
         step: u64,
     },
+}
+
+/// The state of a [`CoupledSystem`] ([`CoupledSystem::export_state`]): the fluid's, the
+/// particles', and the hydrodynamic force and torque of the last step (the coupler's
+/// cells are rebuilt from the particles at every step).
+#[derive(Clone, Debug, PartialEq)]
+pub struct CoupledState {
+    /// The fluid.
+    pub lbm: SolverState,
+    /// The particles, walls, bonds and their history.
+    pub dem: DemState,
+    /// Hydrodynamic force per particle in the last step (N).
+    pub hydro_force: Vec<Vec3>,
+    /// Hydrodynamic torque per particle in the last step (N m).
+    pub hydro_torque: Vec<Vec3>,
 }
 
 /// A fluid, particles, and the coupling between them.
@@ -110,6 +126,35 @@ impl CoupledSystem {
     /// smallest `n` with `Δt_LB / n ≤ safety Δt_R`.
     pub fn substeps_for(lattice_dt: f64, rayleigh_dt: f64, safety: f64) -> u32 {
         (lattice_dt / (safety * rayleigh_dt)).ceil().max(1.0) as u32
+    }
+
+    /// The state a checkpoint holds ([`CoupledState`]).
+    pub fn export_state(&self) -> CoupledState {
+        CoupledState {
+            lbm: self.lbm.export_state(),
+            dem: self.dem.export_state(),
+            hydro_force: self.hydro_force.clone(),
+            hydro_torque: self.hydro_torque.clone(),
+        }
+    }
+
+    /// Restores an exported state into a system built from the same case; the next
+    /// steps continue bit for bit.
+    pub fn import_state(&mut self, state: &CoupledState) -> Result<(), CouplingError> {
+        let invalid = |key: &'static str, e: String| CouplingError::InvalidParameter {
+            key,
+            value: "(imported state)".into(),
+            reason: e,
+        };
+        self.lbm
+            .import_state(&state.lbm)
+            .map_err(|e| invalid("lbm", e.to_string()))?;
+        self.dem
+            .import_state(&state.dem)
+            .map_err(|e| invalid("dem", e.to_string()))?;
+        self.hydro_force.clone_from(&state.hydro_force);
+        self.hydro_torque.clone_from(&state.hydro_torque);
+        Ok(())
     }
 
     /// Simulated time (s).

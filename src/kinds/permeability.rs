@@ -1,13 +1,20 @@
-//! `kind = "permeability"`: single-phase flow through a periodic structure of spheres.
+//! `kind = "permeability"`: single-phase flow through a periodic structure of spheres,
+//! driven by a body force; Darcy's law `k = ν ⟨ρ u_x⟩ / F` with the superficial
+//! (all-node) mean, iterated to a steady `k`.
 
+use lbm::{Geometry, Solver};
 use serde::Deserialize;
+use serde_json::{Map, Value, json};
 
-use super::common::{FluidSection, LatticeSection, RunSection, cells, positive};
-use super::{Context, Derived};
-use crate::error::CaseError;
+use super::{Build, Guards, Kind, Model, Observation, Schedule};
+use crate::case::{Context, Derived, FluidSection, LatticeSection, RunSection, cells, positive};
+use crate::driver::{RunStats, lattice_solver, write_fluid};
+use crate::engine::Engine;
+use crate::error::{CaseError, RunError};
+use crate::output::{OutputDir, ResultsFile};
 use crate::reference;
 use crate::structure::{self, Sphere};
-use crate::units::Units;
+use crate::units::{MILLIDARCY_M2, Units};
 
 /// What the structure is.
 #[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
@@ -92,23 +99,15 @@ pub struct PermeabilitySetup {
 }
 
 impl PermeabilityCase {
-    pub(crate) fn validate(&self, ctx: &Context) -> Result<(), CaseError> {
-        self.fluid.validate(ctx)?;
-        self.lattice.validate(ctx)?;
-        self.run.validate(ctx)?;
-        self.setup_checked(ctx).map(|_| ())
-    }
-
     /// Lattice force density along x: `run.force_lattice`, 1e-5 by default.
     pub fn force(&self) -> f64 {
         self.run.force_lattice.unwrap_or(1e-5)
     }
 
-    pub(crate) fn setup(&self, ctx: &Context) -> PermeabilitySetup {
-        self.setup_checked(ctx).expect("validated when parsed")
-    }
-
     fn setup_checked(&self, ctx: &Context) -> Result<PermeabilitySetup, CaseError> {
+        self.fluid.validate(ctx)?;
+        self.lattice.validate(ctx)?;
+        self.run.validate(ctx)?;
         let dx = self.lattice.dx;
         let s = &self.structure;
         let (dims, spheres, box_min, nominal, radius_cells, reference_k) = match s.kind {
@@ -282,8 +281,7 @@ impl PermeabilityCase {
     }
 
     /// The table of `lbdem check`.
-    pub(crate) fn derived(&self, ctx: &Context) -> Derived {
-        let s = self.setup(ctx);
+    fn derived_table(&self, s: &PermeabilitySetup) -> Derived {
         let mut d = Derived::default();
         d.lattice_rows(&s.units, &self.lattice, self.fluid.nu(), s.dims);
         d.push("spheres", None, Some(s.sphere_count as f64));
@@ -325,5 +323,129 @@ impl PermeabilityCase {
             Some(u * s.mean_diameter / s.nu),
         );
         d
+    }
+}
+
+impl Kind for PermeabilityCase {
+    const NAME: &'static str = "permeability";
+    type Setup = PermeabilitySetup;
+
+    fn setup(&self, ctx: &Context) -> Result<PermeabilitySetup, CaseError> {
+        self.setup_checked(ctx)
+    }
+
+    fn derived(&self, setup: &PermeabilitySetup) -> Derived {
+        self.derived_table(setup)
+    }
+
+    fn limit_steps(&mut self, _: &PermeabilitySetup, steps: u64) {
+        self.run.limit_steps(steps);
+    }
+
+    fn build(&self, s: &PermeabilitySetup, env: &Build) -> Result<Box<dyn Model>, RunError> {
+        let [nx, ny, nz] = s.dims;
+        let geometry = Geometry::from_solid_mask(nx, ny, nz, &s.solid);
+        let solver = lattice_solver(geometry, &self.lattice, s.force, env.pool)?;
+        Ok(Box::new(PermeabilityModel {
+            case: self.clone(),
+            setup: s.clone(),
+            solver,
+            last: (0.0, 0.0),
+        }))
+    }
+}
+
+/// A permeability case being run.
+struct PermeabilityModel {
+    case: PermeabilityCase,
+    setup: PermeabilitySetup,
+    solver: Solver,
+    /// `k` and the superficial velocity (lattice) at the last check.
+    last: (f64, f64),
+}
+
+impl Model for PermeabilityModel {
+    fn engine(&self) -> &dyn Engine {
+        &self.solver
+    }
+    fn engine_mut(&mut self) -> &mut dyn Engine {
+        &mut self.solver
+    }
+    fn units(&self) -> Option<&Units> {
+        Some(&self.setup.units)
+    }
+    fn guards(&self) -> Guards {
+        Guards {
+            max_mach: self.case.lattice.max_mach,
+            unstable_fix: "reduce run.force_lattice or raise lattice.tau".into(),
+            mach_fix: "reduce run.force_lattice".into(),
+            particle_fix: String::new(),
+        }
+    }
+    fn schedule(&self) -> Schedule {
+        let r = &self.case.run;
+        Schedule::steady(r.max_steps, r.check_interval, r.tolerance)
+    }
+    fn observe(&mut self, sums: Option<&lbm::FluidSums>, _: u64) -> Result<Observation, RunError> {
+        let sums = sums.expect("a fluid");
+        let s = &self.setup;
+        let n = s.solid.len() as f64;
+        let k = s.nu * sums.momentum[0] / n / s.force;
+        self.last = (k, sums.velocity[0] / n);
+        let u = &s.units;
+        Ok(Observation {
+            row: vec![
+                ("permeability_m2", u.area_to_si(k)),
+                ("superficial_velocity_m_s", u.velocity_to_si(self.last.1)),
+                ("max_velocity_m_s", u.velocity_to_si(sums.max_speed)),
+            ],
+            monitor: Some(k),
+            ..Observation::default()
+        })
+    }
+    fn finish(
+        &mut self,
+        results: &ResultsFile,
+        _: &OutputDir,
+        stats: &RunStats,
+    ) -> Result<Map<String, Value>, RunError> {
+        let s = &self.setup;
+        let units = s.units;
+        write_fluid(results, &self.solver, &units)?;
+        let (k, u_sup) = self.last;
+        let k_m2 = units.area_to_si(k);
+        let mut m = Map::new();
+        m.insert("permeability_lattice".into(), json!(k));
+        m.insert("permeability_m2".into(), json!(k_m2));
+        m.insert("permeability_um2".into(), json!(k_m2 * 1e12));
+        m.insert("permeability_mD".into(), json!(k_m2 / MILLIDARCY_M2));
+        m.insert("porosity".into(), json!(s.porosity));
+        m.insert("iterations".into(), json!(stats.steps));
+        m.insert(
+            "superficial_velocity_m_s".into(),
+            json!(units.velocity_to_si(u_sup)),
+        );
+        m.insert("mach_max".into(), json!(stats.mach));
+        m.insert(
+            "reynolds_number".into(),
+            json!(u_sup * s.mean_diameter / s.nu),
+        );
+        m.insert("sphere_count".into(), json!(s.sphere_count));
+        m.insert("mean_diameter_m".into(), json!(s.mean_diameter * units.dx));
+        if let Some(c) = s.nominal_solid_fraction {
+            m.insert("nominal_solid_fraction".into(), json!(c));
+        }
+        if let Some(r) = s.radius_cells {
+            m.insert("radius_cells".into(), json!(r));
+        }
+        if let Some(kr) = s.reference_permeability {
+            m.insert(
+                "reference_permeability_m2".into(),
+                json!(units.area_to_si(kr)),
+            );
+            m.insert("reference_error_rel".into(), json!(k / kr - 1.0));
+        }
+        results.set_attr("permeability_m2", k_m2)?;
+        Ok(m)
     }
 }

@@ -1,0 +1,198 @@
+//! The engines a case kind is built of — a fluid ([`lbm::Solver`]), particles
+//! ([`dem::DemSystem`]), particles in fluid ([`coupling::CoupledSystem`]), a fluid
+//! around held particles ([`coupling::HeldSystem`]) — behind one stepping interface,
+//! with their state ([`State`]) apart from their scratch.
+
+use coupling::{CoupledState, CoupledSystem, HeldState, HeldSystem};
+use dem::math::Vec3;
+use dem::{DemState, DemSystem, Particles};
+use lbm::{Solver, SolverState};
+
+use crate::error::RunError;
+
+/// What a checkpoint of a case holds: its engine's state.
+#[derive(Clone, Debug, PartialEq)]
+pub enum State {
+    /// A fluid's populations, parity and step.
+    Fluid(SolverState),
+    /// Particles, walls, bonds and their history.
+    Particles(Box<DemState>),
+    /// Both, coupled, with the last hydrodynamic forces.
+    Coupled(Box<CoupledState>),
+    /// A fluid around held particles, with their last force and torque.
+    Held(HeldState),
+}
+
+impl State {
+    fn name(&self) -> &'static str {
+        match self {
+            State::Fluid(_) => "a fluid",
+            State::Particles(_) => "particles",
+            State::Coupled(_) => "particles in fluid",
+            State::Held(_) => "held particles in fluid",
+        }
+    }
+}
+
+/// A system that steps.
+pub trait Engine: Send {
+    /// Advances one step.
+    fn advance(&mut self) -> Result<(), RunError>;
+    /// Brings what is derived from the state on demand up to date (the held particles'
+    /// force and torque), after a batch of steps.
+    fn refresh(&mut self) {}
+    /// Steps done.
+    fn steps(&self) -> u64;
+    /// Simulated time (s), where the engine keeps it.
+    fn time(&self) -> Option<f64> {
+        None
+    }
+    /// The fluid.
+    fn solver(&self) -> Option<&Solver> {
+        None
+    }
+    /// The moving particles.
+    fn dem(&self) -> Option<&DemSystem> {
+        None
+    }
+    /// The particles (moving or held).
+    fn particles(&self) -> Option<&Particles> {
+        self.dem().map(|d| &d.particles)
+    }
+    /// The hydrodynamic force (N) and torque (N m) on each particle.
+    fn hydrodynamic(&self) -> Option<(&[Vec3], &[Vec3])> {
+        None
+    }
+    /// The particles' solid fraction of every node (x fastest).
+    fn solid_fraction_field(&self) -> Option<Vec<f64>> {
+        None
+    }
+    /// The state a checkpoint holds.
+    fn export_state(&self) -> State;
+    /// Restores an exported state into an engine built from the same case.
+    fn import_state(&mut self, state: &State) -> Result<(), RunError>;
+}
+
+fn mismatch(want: &str, got: &State) -> RunError {
+    RunError::State(format!(
+        "the state is of {}, this case's engine holds {want}",
+        got.name()
+    ))
+}
+
+impl Engine for Solver {
+    fn advance(&mut self) -> Result<(), RunError> {
+        self.step();
+        Ok(())
+    }
+    fn steps(&self) -> u64 {
+        self.time_step()
+    }
+    fn solver(&self) -> Option<&Solver> {
+        Some(self)
+    }
+    fn export_state(&self) -> State {
+        State::Fluid(Solver::export_state(self))
+    }
+    fn import_state(&mut self, state: &State) -> Result<(), RunError> {
+        match state {
+            State::Fluid(s) => Ok(Solver::import_state(self, s)?),
+            other => Err(mismatch("a fluid", other)),
+        }
+    }
+}
+
+impl Engine for DemSystem {
+    fn advance(&mut self) -> Result<(), RunError> {
+        self.step();
+        Ok(())
+    }
+    fn steps(&self) -> u64 {
+        self.steps
+    }
+    fn time(&self) -> Option<f64> {
+        Some(self.time)
+    }
+    fn dem(&self) -> Option<&DemSystem> {
+        Some(self)
+    }
+    fn export_state(&self) -> State {
+        State::Particles(Box::new(DemSystem::export_state(self)))
+    }
+    fn import_state(&mut self, state: &State) -> Result<(), RunError> {
+        match state {
+            State::Particles(s) => Ok(DemSystem::import_state(self, s)?),
+            other => Err(mismatch("particles", other)),
+        }
+    }
+}
+
+impl Engine for CoupledSystem {
+    fn advance(&mut self) -> Result<(), RunError> {
+        Ok(self.step()?)
+    }
+    fn steps(&self) -> u64 {
+        self.lbm.time_step()
+    }
+    fn time(&self) -> Option<f64> {
+        Some(CoupledSystem::time(self))
+    }
+    fn solver(&self) -> Option<&Solver> {
+        Some(&self.lbm)
+    }
+    fn dem(&self) -> Option<&DemSystem> {
+        Some(&self.dem)
+    }
+    fn hydrodynamic(&self) -> Option<(&[Vec3], &[Vec3])> {
+        Some((&self.hydro_force, &self.hydro_torque))
+    }
+    fn solid_fraction_field(&self) -> Option<Vec<f64>> {
+        Some(self.coupler.solid_fraction_field())
+    }
+    fn export_state(&self) -> State {
+        State::Coupled(Box::new(CoupledSystem::export_state(self)))
+    }
+    fn import_state(&mut self, state: &State) -> Result<(), RunError> {
+        match state {
+            State::Coupled(s) => Ok(CoupledSystem::import_state(self, s)?),
+            other => Err(mismatch("particles in fluid", other)),
+        }
+    }
+}
+
+impl Engine for HeldSystem {
+    fn advance(&mut self) -> Result<(), RunError> {
+        self.step();
+        Ok(())
+    }
+    fn refresh(&mut self) {
+        self.update_forces();
+    }
+    fn steps(&self) -> u64 {
+        self.lbm.time_step()
+    }
+    fn time(&self) -> Option<f64> {
+        Some(HeldSystem::time(self))
+    }
+    fn solver(&self) -> Option<&Solver> {
+        Some(&self.lbm)
+    }
+    fn particles(&self) -> Option<&Particles> {
+        Some(&self.particles)
+    }
+    fn hydrodynamic(&self) -> Option<(&[Vec3], &[Vec3])> {
+        Some((&self.force, &self.torque))
+    }
+    fn solid_fraction_field(&self) -> Option<Vec<f64>> {
+        Some(self.coupler.solid_fraction_field())
+    }
+    fn export_state(&self) -> State {
+        State::Held(HeldSystem::export_state(self))
+    }
+    fn import_state(&mut self, state: &State) -> Result<(), RunError> {
+        match state {
+            State::Held(s) => Ok(HeldSystem::import_state(self, s)?),
+            other => Err(mismatch("held particles in fluid", other)),
+        }
+    }
+}

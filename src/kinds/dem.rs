@@ -1,0 +1,438 @@
+//! `kind = "dem"`: a DEM-only scenario — listed or sampled spheres, walls (with
+//! outlet holes), gravity — for the run's duration, with time series and particle
+//! snapshots (`/snapshots/<step>/…`, readable by `lbdem network`) at every output
+//! interval.
+
+use dem::DemSystem;
+use serde::Deserialize;
+use serde_json::{Map, Value, json};
+
+use super::{Build, Guards, Kind, Model, Observation, Schedule};
+use crate::case::{Context, Derived, MaterialSection, SampleSection};
+use crate::driver::RunStats;
+use crate::engine::Engine;
+use crate::error::{CaseError, RunError};
+use crate::output::{Column, OutputDir, ResultsFile, write_dem_state};
+use crate::units::Units;
+
+/// `[[particles]]`: one listed sphere.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ParticleEntry {
+    /// Centre (m).
+    pub position: [f64; 3],
+    /// Radius (m).
+    pub radius: f64,
+    /// Velocity (m/s); 0.
+    #[serde(default)]
+    pub velocity: [f64; 3],
+    /// Angular velocity (rad/s); 0.
+    #[serde(default)]
+    pub angular_velocity: [f64; 3],
+    /// Moves kinematically with its velocity, unaffected by forces; false.
+    #[serde(default)]
+    pub fixed: bool,
+}
+
+/// `[[walls]]`: a plane.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WallEntry {
+    /// A point of the plane (m).
+    pub point: [f64; 3],
+    /// Normal pointing into the domain.
+    pub normal: [f64; 3],
+    /// Velocity (m/s); 0.
+    #[serde(default)]
+    pub velocity: [f64; 3],
+    /// Centre of an outlet hole on the plane (m).
+    pub hole_centre: Option<[f64; 3]>,
+    /// Radius of the hole (m).
+    pub hole_radius: Option<f64>,
+}
+
+/// `[run]` of the `dem` kind.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DemRunSection {
+    /// Simulated duration (s).
+    pub duration: f64,
+    /// Time step (s); `dt_fraction ×` the Rayleigh step when absent.
+    pub dt: Option<f64>,
+    /// Step as a fraction of the Rayleigh step; 0.2.
+    #[serde(default = "d_dtf")]
+    pub dt_fraction: f64,
+    /// Largest allowed `dt / Δt_R`; 0.25.
+    #[serde(default = "d_safety")]
+    pub safety: f64,
+    /// Time between time-series rows and snapshots (s); duration / 100.
+    pub output_interval: Option<f64>,
+    /// Gravity (m/s²); [0, 0, 0].
+    #[serde(default)]
+    pub gravity: [f64; 3],
+    /// Fluid density for buoyancy (kg/m³); 0.
+    #[serde(default)]
+    pub fluid_density: f64,
+}
+fn d_safety() -> f64 {
+    0.25
+}
+
+/// A DEM-only case file: listed or sampled spheres, walls, gravity.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DemCase {
+    /// `"dem"`.
+    pub kind: String,
+    /// The spheres' material (walls too).
+    #[serde(default)]
+    pub material: MaterialSection,
+    /// Listed spheres.
+    #[serde(default)]
+    pub particles: Vec<ParticleEntry>,
+    /// A random sample (added to the listed spheres).
+    pub sample: Option<SampleSection>,
+    /// Walls.
+    #[serde(default)]
+    pub walls: Vec<WallEntry>,
+    /// Duration and output.
+    pub run: DemRunSection,
+}
+
+impl DemCase {
+    fn validate(&self, ctx: &Context) -> Result<DemSetup, CaseError> {
+        self.material.validate(ctx)?;
+        if let Some(s) = &self.sample {
+            s.validate(ctx)?;
+        }
+        if self.particles.is_empty() && self.sample.is_none() {
+            return Err(ctx.invalid(
+                "particles",
+                "(none)".into(),
+                "list [[particles]] or give a [sample]".into(),
+            ));
+        }
+        for (k, p) in self.particles.iter().enumerate() {
+            if !(p.radius > 0.0) {
+                return Err(ctx.invalid(
+                    "particles.radius",
+                    format!("{} (particle {k})", p.radius),
+                    "must be positive (m)".into(),
+                ));
+            }
+        }
+        if self.walls.len() > 8 {
+            return Err(ctx.invalid(
+                "walls",
+                self.walls.len().to_string(),
+                "at most 8 walls".into(),
+            ));
+        }
+        for w in &self.walls {
+            if w.normal.iter().all(|&v| v == 0.0) {
+                return Err(ctx.invalid(
+                    "walls.normal",
+                    format!("{:?}", w.normal),
+                    "must be a non-zero vector".into(),
+                ));
+            }
+            if w.hole_centre.is_some() != w.hole_radius.is_some() {
+                return Err(ctx.invalid(
+                    "walls.hole_radius",
+                    format!("{:?}", w.hole_radius),
+                    "give both hole_centre and hole_radius".into(),
+                ));
+            }
+        }
+        if !(self.run.duration > 0.0) {
+            return Err(ctx.invalid(
+                "run.duration",
+                self.run.duration.to_string(),
+                "must be positive (s)".into(),
+            ));
+        }
+        // The time step against the Rayleigh step, before anything runs.
+        self.parts()
+            .map_err(|e| ctx.invalid("run.dt", format!("{:?}", self.run.dt), e.to_string()))
+    }
+
+    /// The parts of the DEM system (particles, walls, parameters), checked by
+    /// [`dem::validate`] without building the system.
+    pub fn parts(&self) -> Result<DemSetup, dem::DemError> {
+        use dem::math::Vec3;
+        let m = self.material.material();
+        let mut p = match &self.sample {
+            Some(s) => {
+                let spec = dem::PackingSpec {
+                    count: s.count,
+                    radii: s.radii(),
+                    box_size: Vec3::from(s.box_size),
+                    material: m,
+                    seed: s.seed,
+                    stress: 0.0,
+                    confinement: dem::Confinement::Isotropic,
+                    stress_tolerance: 0.0,
+                    volume_tolerance: 0.0,
+                    kinetic_tolerance: 0.0,
+                    dt_fraction: self.run.dt_fraction,
+                    max_steps: 0,
+                    bonds: None,
+                };
+                dem::random_sample(&spec)?
+            }
+            None => dem::Particles::new(),
+        };
+        for e in &self.particles {
+            let id = p.add(Vec3::from(e.position), e.radius, m.density, 0);
+            let i = p.index_of(id).expect("just added");
+            p.velocity[i] = Vec3::from(e.velocity);
+            p.angular_velocity[i] = Vec3::from(e.angular_velocity);
+            p.fixed[i] = e.fixed;
+        }
+        let walls: Vec<dem::Wall> = self
+            .walls
+            .iter()
+            .map(|w| {
+                let mut wall = dem::Wall::new(Vec3::from(w.point), Vec3::from(w.normal), m);
+                wall.velocity = Vec3::from(w.velocity);
+                if let (Some(c), Some(r)) = (w.hole_centre, w.hole_radius) {
+                    wall.hole = Some((Vec3::from(c), r));
+                }
+                wall
+            })
+            .collect();
+        let rmin = p.radius.iter().copied().fold(f64::INFINITY, f64::min);
+        let dt = self
+            .run
+            .dt
+            .unwrap_or(self.run.dt_fraction * dem::rayleigh_time_step(rmin, &m));
+        let params = dem::DemParams {
+            dt,
+            gravity: Vec3::from(self.run.gravity),
+            fluid_density: self.run.fluid_density,
+            safety: self.run.safety,
+            ..Default::default()
+        };
+        let materials = vec![m];
+        let rayleigh = dem::validate(&p, &materials, &walls, &params)?;
+        Ok(DemSetup {
+            particles: p,
+            materials,
+            walls,
+            params,
+            rayleigh,
+        })
+    }
+
+    /// The table of `lbdem check`.
+    fn derived_table(&self, s: &DemSetup) -> Derived {
+        let mut d = Derived::default();
+        d.push("spheres", None, Some(s.particles.len() as f64));
+        d.push("walls", None, Some(s.walls.len() as f64));
+        d.push(
+            "Rayleigh time step (smallest sphere)",
+            Some((s.rayleigh, "s")),
+            None,
+        );
+        d.push("DEM time step", Some((s.params.dt, "s")), None);
+        d.push(
+            "steps",
+            None,
+            Some((self.run.duration / s.params.dt).ceil()),
+        );
+        d
+    }
+}
+
+/// The parts of a `dem` case's system, derived and checked once.
+#[derive(Clone, Debug)]
+pub struct DemSetup {
+    /// The listed and sampled spheres.
+    pub particles: dem::Particles,
+    /// The material (one).
+    pub materials: Vec<dem::Material>,
+    /// The walls.
+    pub walls: Vec<dem::Wall>,
+    /// Step, gravity, buoyancy.
+    pub params: dem::DemParams,
+    /// Rayleigh step of the smallest sphere (s).
+    pub rayleigh: f64,
+}
+
+impl DemSetup {
+    /// The system, in `pool` when given.
+    pub fn system(
+        &self,
+        pool: Option<&std::sync::Arc<rayon::ThreadPool>>,
+    ) -> Result<DemSystem, dem::DemError> {
+        let sys = DemSystem::new(
+            self.particles.clone(),
+            self.materials.clone(),
+            self.walls.clone(),
+            self.params.clone(),
+        )?;
+        Ok(match pool {
+            Some(p) => sys.with_pool(p.clone()),
+            None => sys,
+        })
+    }
+}
+
+impl Kind for DemCase {
+    const NAME: &'static str = "dem";
+    type Setup = DemSetup;
+
+    fn setup(&self, ctx: &Context) -> Result<DemSetup, CaseError> {
+        self.validate(ctx)
+    }
+
+    fn derived(&self, setup: &DemSetup) -> Derived {
+        self.derived_table(setup)
+    }
+
+    fn limit_steps(&mut self, setup: &DemSetup, steps: u64) {
+        self.run.duration = self.run.duration.min(steps as f64 * setup.params.dt);
+    }
+
+    fn build(&self, setup: &DemSetup, env: &Build) -> Result<Box<dyn Model>, RunError> {
+        Ok(Box::new(DemModel {
+            case: self.clone(),
+            sys: setup.system(env.pool)?,
+        }))
+    }
+}
+
+/// A `dem` case being run.
+struct DemModel {
+    case: DemCase,
+    sys: DemSystem,
+}
+
+impl Model for DemModel {
+    fn engine(&self) -> &dyn Engine {
+        &self.sys
+    }
+    fn engine_mut(&mut self) -> &mut dyn Engine {
+        &mut self.sys
+    }
+    fn units(&self) -> Option<&Units> {
+        None
+    }
+    fn results_units(&self) -> Units {
+        Units {
+            dx: 0.0,
+            dt: self.sys.params.dt,
+            rho: self.case.material.density,
+        }
+    }
+    fn guards(&self) -> Guards {
+        Guards::particles("reduce run.dt")
+    }
+    /// The duration in steps, a row and a snapshot every output interval (and of the
+    /// initial state).
+    fn schedule(&self) -> Schedule {
+        let dt = self.sys.params.dt;
+        let run = &self.case.run;
+        let total = (run.duration / dt).round().max(1.0) as u64;
+        let interval = run.output_interval.unwrap_or(run.duration / 100.0);
+        Schedule {
+            max_steps: total,
+            check_interval: ((interval / dt).round() as u64).clamp(1, total),
+            tolerance: None,
+            per_step: false,
+            record_initial: true,
+            snapshots: true,
+        }
+    }
+    fn observe(&mut self, _: Option<&lbm::FluidSums>, _: u64) -> Result<Observation, RunError> {
+        let sys = &self.sys;
+        let removed: f64 = sys.removed.iter().map(|r| r.mass).sum();
+        Ok(Observation {
+            row: vec![
+                ("kinetic_energy_j", sys.particles.kinetic_energy()),
+                ("contact_count", sys.contacts().len() as f64),
+                ("particle_count", sys.particles.len() as f64),
+                ("removed_mass_kg", removed),
+                ("broken_bonds", sys.breaks.len() as f64),
+            ],
+            message: format!("t = {:.3e} s", sys.time),
+            ..Observation::default()
+        })
+    }
+    /// `/snapshots/<step>/…`, readable by `lbdem network`.
+    fn snapshot(&self, results: &ResultsFile) -> Result<(), RunError> {
+        let sys = &self.sys;
+        let group = format!("snapshots/{:09}/", sys.steps);
+        write_dem_state(results, &group, sys)?;
+        results.set_group_attr(group.trim_end_matches('/'), "time_s", sys.time)
+    }
+    fn finish(
+        &mut self,
+        results: &ResultsFile,
+        _: &OutputDir,
+        _: &RunStats,
+    ) -> Result<Map<String, Value>, RunError> {
+        let sys = &self.sys;
+        write_dem_state(results, "", sys)?;
+        write_records(results, sys)?;
+        let mut out = Map::new();
+        out.insert("particle_count".into(), json!(sys.particles.len()));
+        out.insert("removed_count".into(), json!(sys.removed.len()));
+        out.insert(
+            "removed_mass_kg".into(),
+            json!(sys.removed.iter().map(|r| r.mass).sum::<f64>()),
+        );
+        out.insert("broken_bonds".into(), json!(sys.breaks.len()));
+        out.insert(
+            "kinetic_energy_j".into(),
+            json!(sys.particles.kinetic_energy()),
+        );
+        Ok(out)
+    }
+}
+
+/// `/removed` (the particles that left through a hole) and `/breaks` (the bonds that
+/// failed).
+fn write_records(results: &ResultsFile, sys: &DemSystem) -> Result<(), RunError> {
+    let ids: Vec<u64> = sys.removed.iter().map(|r| r.id).collect();
+    let t: Vec<f64> = sys.removed.iter().map(|r| r.time).collect();
+    let m: Vec<f64> = sys.removed.iter().map(|r| r.mass).collect();
+    results.write_columns(
+        "removed",
+        &[
+            Column::U64("id", &ids),
+            Column::F64("time_s", &t, 1),
+            Column::F64("mass_kg", &m, 1),
+        ],
+    )?;
+    let (bi, bj): (Vec<u64>, Vec<u64>) = sys.breaks.iter().map(|b| (b.i, b.j)).unzip();
+    let bt: Vec<f64> = sys.breaks.iter().map(|b| b.time).collect();
+    let bp: Vec<f64> = sys
+        .breaks
+        .iter()
+        .flat_map(|b| [b.position.x, b.position.y, b.position.z])
+        .collect();
+    let bm: Vec<u8> = sys
+        .breaks
+        .iter()
+        .map(|b| u8::from(b.mode == dem::BreakMode::Shear))
+        .collect();
+    let bn: Vec<f64> = sys.breaks.iter().map(|b| b.normal_force).collect();
+    let bs: Vec<f64> = sys.breaks.iter().map(|b| b.shear_force).collect();
+    results.write_columns(
+        "breaks",
+        &[
+            Column::U64("i", &bi),
+            Column::U64("j", &bj),
+            Column::F64("time_s", &bt, 1),
+            Column::F64("position", &bp, 3),
+            Column::U8("shear", &bm),
+            Column::F64("normal_force", &bn, 1),
+            Column::F64("shear_force", &bs, 1),
+        ],
+    )
+}
+
+fn d_dtf() -> f64 {
+    0.2
+}

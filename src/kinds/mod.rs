@@ -1,0 +1,271 @@
+//! The case kinds: each is one file implementing [`Kind`], listed once in [`REGISTRY`].
+//!
+//! A kind parses and validates its case (deriving, once, everything its run needs — the
+//! [`Kind::Setup`]), prints its derived parameters (`lbdem check`), and builds a
+//! [`Model`]: the steppable state with the hooks the run driver
+//! ([`crate::driver`]) calls — the schedule, a time-series row per check, the final
+//! output and the kind's summary entries. `lbdem check`, `lbdem run`,
+//! [`crate::Simulation`] and the Python package reach a kind only through here.
+//! docs/architecture.md has the checklist for adding one.
+
+pub mod channel;
+pub mod dem;
+pub mod fixed_sphere_drag;
+pub mod packing;
+pub mod permeability;
+pub mod settling_sphere;
+
+use std::any::Any;
+use std::fmt::Debug;
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+
+use serde::de::DeserializeOwned;
+use serde_json::{Map, Value};
+
+use crate::case::{Context, Derived};
+use crate::driver::{Progress, RunStats};
+use crate::engine::Engine;
+use crate::error::{CaseError, RunError};
+use crate::output::{OutputDir, ResultsFile};
+use crate::units::Units;
+
+/// Every case kind, by its `kind` string: the one list to extend.
+pub const REGISTRY: &[Registration] = &[
+    register::<channel::ChannelCase>(),
+    register::<dem::DemCase>(),
+    register::<fixed_sphere_drag::FixedSphereDragCase>(),
+    register::<packing::PackingCase>(),
+    register::<permeability::PermeabilityCase>(),
+    register::<settling_sphere::SettlingSphereCase>(),
+];
+
+/// The `kind` strings of [`REGISTRY`], in order.
+pub fn names() -> impl Iterator<Item = &'static str> {
+    REGISTRY.iter().map(|r| r.name)
+}
+
+/// A case kind: the schema of its case file (deserialised strictly) and what its runs
+/// need.
+pub trait Kind: Clone + Debug + Send + Sync + DeserializeOwned + 'static {
+    /// The `kind` string.
+    const NAME: &'static str;
+    /// Everything validation derives and the run uses (lattice size, units, …),
+    /// computed once when the case is parsed.
+    type Setup: Clone + Debug + Send + Sync + 'static;
+
+    /// Checks every value and derives the setup; an error names the key and the fix.
+    fn setup(&self, ctx: &Context) -> Result<Self::Setup, CaseError>;
+
+    /// The table `lbdem check` prints.
+    fn derived(&self, setup: &Self::Setup) -> Derived;
+
+    /// Caps the run at `steps` steps of the kind (`run.max_steps` or its equivalent).
+    fn limit_steps(&mut self, setup: &Self::Setup, steps: u64);
+
+    /// Builds the state a run starts from.
+    fn build(&self, setup: &Self::Setup, env: &Build) -> Result<Box<dyn Model>, RunError>;
+}
+
+/// What building a model gets.
+pub struct Build<'a> {
+    /// The run's thread pool (rayon's global pool when `None`).
+    pub pool: Option<&'a Arc<rayon::ThreadPool>>,
+    /// Set to abandon a long construction (a packing's compaction).
+    pub stop: &'a AtomicBool,
+    /// Where a long construction reports its progress.
+    pub progress: &'a Progress,
+}
+
+/// A built case: an engine and the run hooks of its kind.
+pub trait Model: Send {
+    /// The engine that steps.
+    fn engine(&self) -> &dyn Engine;
+    /// The engine, mutably.
+    fn engine_mut(&mut self) -> &mut dyn Engine;
+    /// The lattice units (`None` for the DEM-only kinds).
+    fn units(&self) -> Option<&Units>;
+    /// The units recorded in `results.h5`: the lattice units, or the DEM step.
+    fn results_units(&self) -> Units {
+        *self.units().expect("a lattice kind has units")
+    }
+    /// What the numerical guards check and which keys they name.
+    fn guards(&self) -> Guards;
+    /// How long the driver steps and how often it looks.
+    fn schedule(&self) -> Schedule;
+    /// The time-series row and the monitored value after a batch of `since` steps
+    /// (`sums`: the fluid's, for the kinds with a lattice).
+    fn observe(
+        &mut self,
+        sums: Option<&lbm::FluidSums>,
+        since: u64,
+    ) -> Result<Observation, RunError>;
+    /// Writes a snapshot at a check (only where [`Schedule::snapshots`]).
+    fn snapshot(&self, _results: &ResultsFile) -> Result<(), RunError> {
+        Ok(())
+    }
+    /// Writes the final output and returns the kind's own summary entries.
+    fn finish(
+        &mut self,
+        results: &ResultsFile,
+        out: &OutputDir,
+        stats: &RunStats,
+    ) -> Result<Map<String, Value>, RunError>;
+
+    /// Simulated time (s).
+    fn time(&self) -> f64 {
+        let e = self.engine();
+        e.time()
+            .unwrap_or_else(|| self.units().map_or(0.0, |u| u.time_to_si(e.steps() as f64)))
+    }
+}
+
+/// The guards' limits and the fixes they name.
+#[derive(Clone, Debug)]
+pub struct Guards {
+    /// Largest lattice Mach number allowed (`lattice.max_mach`).
+    pub max_mach: f64,
+    /// The fix for a non-finite or non-positive fluid state.
+    pub unstable_fix: String,
+    /// The fix for a Mach number above `max_mach`.
+    pub mach_fix: String,
+    /// The fix for a non-finite particle state.
+    pub particle_fix: String,
+}
+
+impl Guards {
+    /// Guards of a DEM-only kind.
+    pub fn particles(fix: &str) -> Self {
+        Self {
+            max_mach: f64::INFINITY,
+            unstable_fix: String::new(),
+            mach_fix: String::new(),
+            particle_fix: fix.into(),
+        }
+    }
+}
+
+/// How the driver runs a model.
+#[derive(Clone, Copy, Debug)]
+pub struct Schedule {
+    /// Step budget: the driver stops when the engine has done this many steps.
+    pub max_steps: u64,
+    /// Steps between checks (guards, a time-series row, the steady-state test).
+    pub check_interval: u64,
+    /// Steady when the monitored value changes by less than this (relative) between
+    /// checks; `None`: run the whole budget (or to the kind's own end).
+    pub tolerance: Option<f64>,
+    /// The relative change is per step (divided by the steps between checks).
+    pub per_step: bool,
+    /// A row (and snapshot) of the initial state before any step.
+    pub record_initial: bool,
+    /// Call [`Model::snapshot`] at every check.
+    pub snapshots: bool,
+}
+
+impl Schedule {
+    /// A steady-state schedule: `max_steps`, checks every `check_interval` steps,
+    /// steady below `tolerance`.
+    pub fn steady(max_steps: u64, check_interval: u64, tolerance: f64) -> Self {
+        Self {
+            max_steps,
+            check_interval,
+            tolerance: Some(tolerance),
+            per_step: false,
+            record_initial: false,
+            snapshots: false,
+        }
+    }
+}
+
+/// What a model reports at a check.
+#[derive(Clone, Debug, Default)]
+pub struct Observation {
+    /// The time-series row: `(column, value)` in SI.
+    pub row: Vec<(&'static str, f64)>,
+    /// The value whose relative change decides the steady state.
+    pub monitor: Option<f64>,
+    /// Text for the progress bar (the driver adds the change).
+    pub message: String,
+    /// The kind's own end has come (e.g. a sphere resting on the floor).
+    pub done: bool,
+}
+
+/// A kind as the registry knows it: its name and its parser.
+pub struct Registration {
+    /// The `kind` string.
+    pub name: &'static str,
+    parse: fn(&Context) -> Result<Box<dyn ParsedCase>, CaseError>,
+}
+
+impl Registration {
+    /// Deserialises and validates a case of this kind.
+    pub(crate) fn parse(&self, ctx: &Context) -> Result<Box<dyn ParsedCase>, CaseError> {
+        (self.parse)(ctx)
+    }
+}
+
+const fn register<K: Kind>() -> Registration {
+    Registration {
+        name: K::NAME,
+        parse: parse::<K>,
+    }
+}
+
+fn parse<K: Kind>(ctx: &Context) -> Result<Box<dyn ParsedCase>, CaseError> {
+    let case: K = ctx.deserialize()?;
+    let setup = case.setup(ctx)?;
+    Ok(Box::new(Parsed { case, setup }))
+}
+
+/// A validated case of some kind, with its setup.
+pub trait ParsedCase: Debug + Send + Sync {
+    /// The `kind` string.
+    fn name(&self) -> &'static str;
+    /// The table `lbdem check` prints.
+    fn derived(&self) -> Derived;
+    /// Caps the run at `steps` steps.
+    fn limit_steps(&mut self, steps: u64);
+    /// Builds the state a run starts from.
+    fn build(&self, env: &Build) -> Result<Box<dyn Model>, RunError>;
+    /// A copy.
+    fn clone_box(&self) -> Box<dyn ParsedCase>;
+    /// The typed case (`downcast_ref::<Parsed<K>>`).
+    fn as_any(&self) -> &dyn Any;
+}
+
+/// A case of kind `K` and its setup.
+#[derive(Clone, Debug)]
+pub struct Parsed<K: Kind> {
+    /// The case as read.
+    pub case: K,
+    /// What validation derived from it.
+    pub setup: K::Setup,
+}
+
+impl<K: Kind> ParsedCase for Parsed<K> {
+    fn name(&self) -> &'static str {
+        K::NAME
+    }
+    fn derived(&self) -> Derived {
+        self.case.derived(&self.setup)
+    }
+    fn limit_steps(&mut self, steps: u64) {
+        self.case.limit_steps(&self.setup, steps);
+    }
+    fn build(&self, env: &Build) -> Result<Box<dyn Model>, RunError> {
+        self.case.build(&self.setup, env)
+    }
+    fn clone_box(&self) -> Box<dyn ParsedCase> {
+        Box::new(self.clone())
+    }
+    fn as_any(&self) -> &dyn Any {
+        self
+    }
+}
+
+impl Clone for Box<dyn ParsedCase> {
+    fn clone(&self) -> Self {
+        self.clone_box()
+    }
+}
