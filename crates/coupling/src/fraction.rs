@@ -1,4 +1,4 @@
-//! Solid fraction of a lattice cell covered by a sphere (PHYSICS.md §4).
+//! Solid fraction of a lattice cell covered by a sphere (docs/model.md §4).
 //!
 //! Adaptive sub-cell sampling: a cell (or sub-cell) the surface cuts is split into 8
 //! octants, down to `depth` levels, and its share is the mean of its leaves' ramps

@@ -1,5 +1,5 @@
 //! LBM–DEM coupling of lbdem by partially saturated cells (Noble & Torczynski 1998;
-//! PHYSICS.md §4): the solid fraction of every cell from the spheres that overlap it,
+//! docs/model.md §4): the solid fraction of every cell from the spheres that overlap it,
 //! the PSM weight `B`, the hydrodynamic force and torque per particle, DEM sub-cycling,
 //! and the one physical ↔ lattice unit converter every case uses.
 //!
@@ -10,11 +10,15 @@
 mod coupler;
 mod fraction;
 mod held;
+mod hydro_force;
+mod mapping;
 mod system;
 pub mod units;
+mod weighting;
 
-pub use coupler::{Coupler, CouplerParams, SurfacePoint, Weighting};
+pub use coupler::{Coupler, CouplerParams};
 pub use fraction::{SampledRow, Sampler, cell_fraction};
 pub use held::{HeldState, HeldSystem};
 pub use system::{CoupledState, CoupledSystem, CouplingError};
 pub use units::Units;
+pub use weighting::{SurfacePoint, Weighting};

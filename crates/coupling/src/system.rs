@@ -1,4 +1,4 @@
-//! The coupled LBM–DEM step, written once (DESIGN.md, "Data flow of one coupled step").
+//! The coupled LBM–DEM step, written once (docs/architecture.md, "One coupled step").
 
 use dem::DemState;
 use dem::DemSystem;

@@ -1,4 +1,4 @@
-//! Contact bonds (PHYSICS.md §1, Eqs. 4–5): the cementation of a pair.
+//! Contact bonds (docs/model.md §1, Eqs. 4–5): the cementation of a pair.
 //!
 //! A bonded pair carries a normal and a shear linear spring measured from its
 //! separation at bonding: `F_n^b = k_n^b (d − d₀)` (tension positive) and an incremental

@@ -1,4 +1,4 @@
-//! Bonded discrete-element method of lbdem (PHYSICS.md §1): spheres with Hertz–Mindlin
+//! Bonded discrete-element method of lbdem (docs/model.md §1): spheres with Hertz–Mindlin
 //! contacts, friction and rotation, PFC-style contact bonds that break for good, plane
 //! walls (servo-controlled to a target stress), an outlet with a hole, and velocity
 //! Verlet integration with the Rayleigh step enforced. Knows nothing of fluid: an

@@ -1,5 +1,5 @@
 //! Packing generation: a polydisperse random sample in a box, compacted by servo walls
-//! to a target confining stress, then bonded (PHYSICS.md §6: generated, compacted,
+//! to a target confining stress, then bonded (docs/model.md §6: generated, compacted,
 //! bonded, then the fluid is switched on).
 
 use crate::bond::BondParams;

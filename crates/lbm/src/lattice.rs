@@ -9,7 +9,7 @@ use crate::Real;
 /// Number of discrete velocities.
 pub const Q: usize = 19;
 
-/// Squared lattice speed of sound `c_s² = 1/3` (PHYSICS.md §2, Eq. 11).
+/// Squared lattice speed of sound `c_s² = 1/3` (docs/model.md §2, Eq. 11).
 pub const CS2: Real = 1.0 / 3.0;
 
 /// Discrete velocities `e_a` (Eq. 6), in lattice units.

@@ -1,4 +1,4 @@
-//! Partially saturated cells (Noble & Torczynski 1998; PHYSICS.md §4, Eqs. 21–23).
+//! Partially saturated cells (Noble & Torczynski 1998; docs/model.md §4, Eqs. 21–23).
 //!
 //! A [`SolidCells`] lists the nodes a moving solid covers, each with its weight `B`
 //! and the solid's velocity there. [`crate::Solver::step_with`] collides those nodes with

@@ -1,5 +1,5 @@
 //! Hertz normal contact with Tsuji damping, Mindlin tangential history spring with a
-//! Coulomb limit (PHYSICS.md §1, Eq. 3).
+//! Coulomb limit (docs/model.md §1, Eq. 3).
 //!
 //! - normal: `F_n = k_n δ^{3/2} − α √(m* k_n) δ^{1/4} v_n`, `k_n = 4/3 E* √R*`, never tensile;
 //! - tangential: an incremental spring ξ (rotated into the current tangent plane every

@@ -1,0 +1,404 @@
+//! From particles to partially saturated cells, plane by plane: each particle's
+//! x-interval on each row, the solid fraction of the cells it covers (the sampler),
+//! shares where particles meet, the weight `B` and the surface velocity
+//! (docs/model.md §4); and the lattice-position helpers.
+
+use dem::Particles;
+use dem::math::Vec3;
+use lbm::PlaneCells;
+
+use crate::fraction::Sampler;
+use crate::units::Units;
+use crate::weighting::{SurfacePoint, Weighting};
+
+/// A particle of a plane's bin, with the constants its cells need.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Slot {
+    /// Centre (lattice units).
+    pub(crate) c: [f64; 3],
+    pub(crate) sampler: Sampler,
+    /// Velocity and `ω Δt` (lattice units): the surface velocity at arm `a` is
+    /// `u + w × a`.
+    pub(crate) u: [f64; 3],
+    pub(crate) w: [f64; 3],
+}
+
+/// A particle's x-interval `lo ..= hi` (wrapped) on one row of a plane.
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct Piece {
+    pub(crate) row: u32,
+    pub(crate) slot: u32,
+    pub(crate) lo: u32,
+    pub(crate) hi: u32,
+    /// Unwrapped x of node `idx` of the row: `idx + x0`.
+    pub(crate) x0: i64,
+    pub(crate) dy: f64,
+    pub(crate) dz: f64,
+}
+
+impl Piece {
+    /// `x_n − x_p` of node `idx` (lattice units, unwrapped).
+    #[inline(always)]
+    pub(crate) fn arm(&self, idx: u32, cx: f64) -> [f64; 3] {
+        [(idx as i64 + self.x0) as f64 - cx, self.dy, self.dz]
+    }
+}
+
+/// Marks an owner that is a list of shares rather than one piece.
+pub(crate) const SHARED: u32 = 1 << 31;
+
+/// The covered cells of one plane z, and the particles that cover them.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct Plane {
+    /// Particles overlapping the plane (index, unwrapped plane index), in index order.
+    pub(crate) bin: Vec<(u32, i64)>,
+    pub(crate) slots: Vec<Slot>,
+    pub(crate) pieces: Vec<Piece>,
+    /// Buffers of the sort of the pieces by row.
+    pub(crate) sorted: Vec<Piece>,
+    pub(crate) row_count: Vec<u32>,
+    /// Per covered cell (in the order of the lattice's plane cells): its solid fraction
+    /// `γ` (capped at 1), and its owner — the index of the one piece that covers it, or
+    /// `SHARED | k` for the `k`-th shared cell, whose shares `(piece, γ_i / Σ γ, γ_i)`
+    /// are `shared[shared_end[k − 1] .. shared_end[k]]`.
+    pub(crate) cover: Vec<(f64, u32)>,
+    pub(crate) shared: Vec<(u32, f64, f64)>,
+    pub(crate) shared_end: Vec<u32>,
+    /// Entries `(x, piece, γ)` of a row's overlapping pieces, to be merged.
+    pub(crate) scratch: Vec<(u32, u32, f64)>,
+    /// γ of the cells of a row one piece covers.
+    pub(crate) gammas: Vec<f64>,
+    /// Force and torque on each particle of the bin from this plane (lattice units).
+    pub(crate) partial: Vec<(Vec3, Vec3)>,
+}
+
+/// What every plane's mapping shares.
+pub(crate) struct MapContext {
+    pub(crate) dims: [i64; 3],
+    pub(crate) periodic: [bool; 3],
+    pub(crate) tau: f64,
+    pub(crate) weighting: Weighting,
+    pub(crate) point: SurfacePoint,
+}
+
+/// Covering a plane: the particles, and the constants of the mapping.
+pub(crate) struct Fill<'a> {
+    pub(crate) particles: &'a Particles,
+    pub(crate) units: Units,
+    pub(crate) origin: [f64; 3],
+    pub(crate) depth: u32,
+    pub(crate) context: MapContext,
+}
+
+impl Fill<'_> {
+    /// Covers plane `kz` with the particles of its bin into `out`.
+    pub(crate) fn plane(&self, kz: usize, plane: &mut Plane, out: &mut PlaneCells) {
+        let (p, dx, dt) = (self.particles, self.units.dx, self.units.dt);
+        plane.slots.clear();
+        for &(i, _) in &plane.bin {
+            let i = i as usize;
+            let c = lattice_position(&p.position[i], self.origin, dx);
+            let (u, w) = (p.velocity[i], p.angular_velocity[i]);
+            plane.slots.push(Slot {
+                c,
+                sampler: Sampler::new(p.radius[i] / dx, self.depth),
+                u: [0, 1, 2].map(|d| u[d] * dt / dx),
+                w: [0, 1, 2].map(|d| w[d] * dt),
+            });
+        }
+        plane.map(kz, out, &self.context);
+    }
+}
+
+impl Plane {
+    /// Covers plane `kz` with the particles of its bin into `out` (the lattice's cells
+    /// of the plane): each particle's x-interval on each row; then row by row in x
+    /// order, so that the cells come out sorted with no sort of the plane. A cell one
+    /// particle covers (most) is written at once; where intervals overlap, the few
+    /// entries of the row are merged.
+    pub(crate) fn map(&mut self, kz: usize, out: &mut PlaneCells, cx: &MapContext) {
+        let dims = cx.dims;
+        out.clear();
+        self.cover.clear();
+        self.shared.clear();
+        self.shared_end.clear();
+        self.pieces.clear();
+        for (slot, (&(_, k), s)) in self.bin.iter().zip(&self.slots).enumerate() {
+            let c = s.c;
+            // A cell can be covered only if its centre lies within the sampler's reach.
+            let reach2 = s.sampler.reach2();
+            let dz = k as f64 - c[2];
+            if dz * dz >= reach2 {
+                continue;
+            }
+            let ry = (reach2 - dz * dz).sqrt();
+            for j in ceil_i64(c[1] - ry)..=floor_i64(c[1] + ry) {
+                let Some(jy) = wrap(j, dims[1], cx.periodic[1]) else {
+                    continue;
+                };
+                let dy = j as f64 - c[1];
+                let syz = dz * dz + dy * dy;
+                if syz >= reach2 {
+                    continue;
+                }
+                let rx = (reach2 - syz).sqrt();
+                let (lo, hi) = (ceil_i64(c[0] - rx), floor_i64(c[0] + rx));
+                let base = dims[0] * (jy + dims[1] * kz as i64);
+                let mut push = |lo: i64, hi: i64, shift: i64| {
+                    if lo <= hi {
+                        self.pieces.push(Piece {
+                            row: jy as u32,
+                            slot: slot as u32,
+                            lo: lo as u32,
+                            hi: hi as u32,
+                            x0: shift - base,
+                            dy,
+                            dz,
+                        });
+                    }
+                };
+                if cx.periodic[0] {
+                    // Pieces of [lo, hi] in each period, in lattice coordinates.
+                    let mut a = lo;
+                    while a <= hi {
+                        let shift = match a {
+                            a if (0..dims[0]).contains(&a) => 0,
+                            a => a.div_euclid(dims[0]) * dims[0],
+                        };
+                        let b = hi.min(shift + dims[0] - 1);
+                        push(a - shift, b - shift, shift);
+                        a = b + 1;
+                    }
+                } else {
+                    push(lo.max(0), hi.min(dims[0] - 1), 0);
+                }
+            }
+        }
+        // Pieces by row (a counting sort: they come per particle, row by row), then by
+        // x and particle within a row (an insertion sort of the row's few).
+        let ny = dims[1] as usize;
+        self.row_count.clear();
+        self.row_count.resize(ny + 1, 0);
+        for q in &self.pieces {
+            self.row_count[q.row as usize + 1] += 1;
+        }
+        for y in 0..ny {
+            self.row_count[y + 1] += self.row_count[y];
+        }
+        self.sorted.clear();
+        self.sorted.resize(
+            self.pieces.len(),
+            self.pieces.first().copied().unwrap_or_default(),
+        );
+        for q in &self.pieces {
+            let at = &mut self.row_count[q.row as usize];
+            self.sorted[*at as usize] = *q;
+            *at += 1;
+        }
+        std::mem::swap(&mut self.pieces, &mut self.sorted);
+        // Now row_count[y] is the end of row y's pieces.
+        let mut start = 0;
+        for y in 0..ny {
+            let end = self.row_count[y] as usize;
+            let row = &mut self.pieces[start..end];
+            for i in 1..row.len() {
+                let mut j = i;
+                while j > 0 && (row[j - 1].lo, row[j - 1].slot) > (row[j].lo, row[j].slot) {
+                    row.swap(j - 1, j);
+                    j -= 1;
+                }
+            }
+            start = end;
+        }
+        let full = cx.weighting.weight(1.0, cx.tau);
+        let mut g = 0;
+        while g < self.pieces.len() {
+            // The run g..h of pieces on one row whose intervals overlap.
+            let (row, mut hi) = (self.pieces[g].row, self.pieces[g].hi);
+            let mut h = g + 1;
+            while h < self.pieces.len() && self.pieces[h].row == row && self.pieces[h].lo <= hi {
+                hi = hi.max(self.pieces[h].hi);
+                h += 1;
+            }
+            let base = (dims[0] as u32) * (row + dims[1] as u32 * kz as u32);
+            if h == g + 1 {
+                let q = self.pieces[g];
+                let s = &self.slots[q.slot as usize];
+                let (first, last) = (base + q.lo, base + q.hi);
+                // The cells wholly inside need no sampling: the nodes idx with
+                // |idx + x0 − cx| ≤ w, clipped to the piece.
+                let w2 = s.sampler.inside2() - q.dy * q.dy - q.dz * q.dz;
+                let (a, b) = if w2 > 0.0 {
+                    let w = w2.sqrt();
+                    let a = (ceil_i64(s.c[0] - w) - q.x0).max(first as i64);
+                    let b = (floor_i64(s.c[0] + w) - q.x0).min(last as i64);
+                    if a <= b {
+                        (a as u32, b as u32 + 1)
+                    } else {
+                        (first, first)
+                    }
+                } else {
+                    (first, first)
+                };
+                // γ of the row's cells: sampled at the ends, 1 inside; each run of
+                // covered cells (for a sphere, the one run the row meets) goes in at
+                // once.
+                let gammas = &mut self.gammas;
+                let on = s.sampler.row(q.dy, q.dz);
+                let at = |idx: u32| s.sampler.fraction_on(&on, q.arm(idx, s.c[0])[0]);
+                gammas.clear();
+                gammas.extend((first..a).map(at));
+                gammas.resize(gammas.len() + (b - a) as usize, 1.0);
+                gammas.extend((b.max(first)..last + 1).map(at));
+                let covered = |x: f64| x > 0.0;
+                let mut lo = 0;
+                while lo < gammas.len() {
+                    if !covered(gammas[lo]) {
+                        lo += 1;
+                        continue;
+                    }
+                    let hi = gammas[lo..]
+                        .iter()
+                        .position(|&x| !covered(x))
+                        .map_or(gammas.len(), |m| lo + m);
+                    let run = &gammas[lo..hi];
+                    let start = first + lo as u32;
+                    out.extend_row(start as usize, run.len(), |k| {
+                        let (gamma, arm) = (run[k], q.arm(start + k as u32, s.c[0]));
+                        if gamma == 1.0 {
+                            (full, s.velocity(arm))
+                        } else {
+                            let w = cx.weighting.weight(gamma, cx.tau);
+                            (w, s.velocity(cx.point.arm(arm, gamma)))
+                        }
+                    });
+                    self.cover.extend(run.iter().map(|&x| (x, g as u32)));
+                    lo = hi;
+                }
+            } else {
+                self.merge(g..h, base, out, cx);
+            }
+            g = h;
+        }
+    }
+
+    /// The cells of the overlapping pieces `run` of one row (whose first node is
+    /// `base`): entries sorted by node, then by piece; a cell of several particles gets
+    /// `γ = min(Σ γ_i, 1)` and the share-weighted surface velocity.
+    pub(crate) fn merge(
+        &mut self,
+        run: std::ops::Range<usize>,
+        base: u32,
+        out: &mut PlaneCells,
+        cx: &MapContext,
+    ) {
+        self.scratch.clear();
+        for q in run {
+            let piece = &self.pieces[q];
+            let s = &self.slots[piece.slot as usize];
+            for idx in base + piece.lo..=base + piece.hi {
+                let gamma = s.sampler.fraction(piece.arm(idx, s.c[0]));
+                if gamma > 0.0 {
+                    self.scratch.push((idx, q as u32, gamma));
+                }
+            }
+        }
+        // Runs sorted by node, one per piece in piece order: a stable sort by node
+        // merges them and keeps the pieces in order within a node.
+        self.scratch.sort_by_key(|e| e.0);
+        let e = &self.scratch;
+        let mut k = 0;
+        while k < e.len() {
+            let idx = e[k].0;
+            let mut end = k + 1;
+            while end < e.len() && e[end].0 == idx {
+                end += 1;
+            }
+            let velocity = |&(idx, q, gamma): &(u32, u32, f64)| {
+                let piece = &self.pieces[q as usize];
+                let s = &self.slots[piece.slot as usize];
+                s.velocity(cx.point.arm(piece.arm(idx, s.c[0]), gamma))
+            };
+            if end == k + 1 {
+                let gamma = e[k].2;
+                out.push(
+                    idx as usize,
+                    cx.weighting.weight(gamma, cx.tau),
+                    velocity(&e[k]),
+                );
+                self.cover.push((gamma, e[k].1));
+            } else {
+                let (mut sum, mut v) = (0.0, [0.0; 3]);
+                for entry in &e[k..end] {
+                    let vs = velocity(entry);
+                    for d in 0..3 {
+                        v[d] += entry.2 * vs[d];
+                    }
+                    sum += entry.2;
+                }
+                let inv = 1.0 / sum;
+                self.shared.extend(
+                    e[k..end]
+                        .iter()
+                        .map(|entry| (entry.1, entry.2 * inv, entry.2)),
+                );
+                let gamma = sum.min(1.0);
+                out.push(
+                    idx as usize,
+                    cx.weighting.weight(gamma, cx.tau),
+                    v.map(|x| x / sum),
+                );
+                self.cover
+                    .push((gamma, SHARED | self.shared_end.len() as u32));
+                self.shared_end.push(self.shared.len() as u32);
+            }
+            k = end;
+        }
+    }
+}
+
+impl Slot {
+    /// The surface velocity at arm `a` (lattice units).
+    #[inline(always)]
+    pub(crate) fn velocity(&self, a: [f64; 3]) -> [f64; 3] {
+        let (u, w) = (self.u, self.w);
+        [
+            u[0] + w[1] * a[2] - w[2] * a[1],
+            u[1] + w[2] * a[0] - w[0] * a[2],
+            u[2] + w[0] * a[1] - w[1] * a[0],
+        ]
+    }
+}
+
+/// Node coordinates of the SI point `x` on a lattice of spacing `dx` whose node
+/// (0, 0, 0) is at `origin`.
+pub(crate) fn lattice_position(x: &Vec3, origin: [f64; 3], dx: f64) -> [f64; 3] {
+    [0, 1, 2].map(|d| (x[d] - origin[d]) / dx)
+}
+
+/// Index `i` on an axis of `n` nodes: wrapped if periodic, `None` outside otherwise.
+pub(crate) fn wrap(i: i64, n: i64, periodic: bool) -> Option<i64> {
+    if (0..n).contains(&i) {
+        Some(i)
+    } else if periodic {
+        Some(i.rem_euclid(n))
+    } else {
+        None
+    }
+}
+
+/// `⌈x⌉` as an integer, for |x| < 2⁶³ (NaN gives 0, as `x.ceil() as i64` does) —
+/// by the integer conversion instead of a call to `ceil` on processors whose baseline
+/// lacks a rounding instruction.
+#[inline(always)]
+pub(crate) fn ceil_i64(x: f64) -> i64 {
+    let t = x as i64;
+    t + ((t as f64) < x) as i64
+}
+
+/// `⌊x⌋` as an integer, as [`ceil_i64`].
+#[inline(always)]
+pub(crate) fn floor_i64(x: f64) -> i64 {
+    let t = x as i64;
+    t - ((t as f64) > x) as i64
+}
