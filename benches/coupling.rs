@@ -18,15 +18,12 @@
 use std::sync::Arc;
 use std::time::Instant;
 
+use testkit::median;
+
 use coupling::{Coupler, CouplerParams, Units};
 use dem::Particles;
 use dem::math::Vec3;
 use lbm::{Collision, Geometry, Params, Solver};
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(|a, b| a.partial_cmp(b).unwrap());
-    v[v.len() / 2]
-}
 
 fn env(name: &str, default: usize) -> usize {
     std::env::var(name)
@@ -80,13 +77,8 @@ fn bench(spheres: usize) {
         dt: 1.0,
         rho: 1.0,
     };
-    let mut seed = 7u64;
-    let mut rnd = || {
-        seed = seed
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (seed >> 11) as f64 / (1u64 << 53) as f64
-    };
+    let mut rng = testkit::Lcg::new(7u64);
+    let mut rnd = || rng.uniform();
     let mut p = Particles::new();
     for _ in 0..spheres {
         let x = Vec3::new(rnd(), rnd(), rnd()) * n as f64;

@@ -13,13 +13,10 @@
 use std::sync::Arc;
 use std::time::Instant;
 
+use testkit::median;
+
 use dem::math::{Real, Vec3};
 use dem::{BondParams, DemParams, DemSystem, Material, Particles, Wall};
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(|a, b| a.partial_cmp(b).unwrap());
-    v[v.len() / 2]
-}
 
 /// Process CPU time (user + system) in seconds, Linux.
 fn cpu_seconds() -> f64 {
@@ -42,13 +39,8 @@ fn packing(bonded: bool, pool: Arc<rayon::ThreadPool>) -> DemSystem {
     let r = 5e-4;
     let (nx, ny, nz) = (25usize, 25usize, 24usize);
     let s = 1.975 * r;
-    let mut seed = 99u64;
-    let mut rnd = || {
-        seed = seed
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (seed >> 11) as Real / (1u64 << 53) as Real
-    };
+    let mut rng = testkit::Lcg::new(99u64);
+    let mut rnd = || rng.uniform();
     let mut p = Particles::new();
     for k in 0..nz {
         for j in 0..ny {

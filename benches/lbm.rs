@@ -3,64 +3,29 @@
 //!
 //! For each lattice size, collision model and thread count it prints the median MLUPS
 //! of several timed repetitions of a periodic lattice with a body force, the median
-//! bandwidth of an in-place update `a[i] = a[i]·s + t` over arrays of ≥ 1 GiB in total
-//! (16 bytes per element, no write-allocate traffic) on the same thread count, and the
-//! fraction of the D3Q19 f64 limit `bandwidth / 304 bytes per node update`.
+//! bandwidth of the AA pattern's own access — an in-place update `a[i] = a[i]·s + t`
+//! of 19 arrays laid out as the populations, each thread streaming its nodes through
+//! all 19 (1.2 GiB, 16 bytes per value, no write-allocate traffic; `testkit::Bandwidth`)
+//! — on the same thread count, and the fraction of the D3Q19 f64 limit
+//! `bandwidth / 304 bytes per node update`.
 //!
 //! Environment: `LBDEM_BENCH_SIZES=128,256` (default), `LBDEM_BENCH_REPS=5`.
 
 use std::sync::Arc;
 use std::time::Instant;
 
+use testkit::{Bandwidth, median};
+
 use lbm::{Collision, Geometry, Params, Solver};
-use rayon::prelude::*;
 
 const BYTES_PER_NODE: f64 = 2.0 * 19.0 * 8.0;
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(|a, b| a.partial_cmp(b).unwrap());
-    v[v.len() / 2]
-}
-
-/// The in-place update `a[i] = a[i]·s + t` over `ARRAYS × LEN` values (1 GiB).
-struct Stream {
-    arrays: Vec<Vec<f64>>,
-}
-
-impl Stream {
-    const ARRAYS: usize = 4;
-    const LEN: usize = 1 << 25;
-
-    fn new() -> Self {
-        Self {
-            arrays: (0..Self::ARRAYS).map(|_| vec![1.0; Self::LEN]).collect(),
-        }
-    }
-
-    /// One pass; returns GB/s (16 bytes per element: one read, one write).
-    fn sample(&mut self, pool: &rayon::ThreadPool) -> f64 {
-        let t0 = Instant::now();
-        pool.install(|| {
-            for a in self.arrays.iter_mut() {
-                a.par_chunks_mut(1 << 17).for_each(|c| {
-                    for v in c.iter_mut() {
-                        *v = *v * 0.999_999 + 1e-7;
-                    }
-                });
-            }
-        });
-        let dt = t0.elapsed().as_secs_f64();
-        std::hint::black_box(&self.arrays);
-        (Self::ARRAYS * Self::LEN) as f64 * 16.0 / dt / 1e9
-    }
-}
 
 /// Median MLUPS and median bandwidth, sampled alternately so both see the same load.
 fn measure(
     n: usize,
     collision: Collision,
     pool: Arc<rayon::ThreadPool>,
-    stream: &mut Stream,
+    stream: &mut Bandwidth,
     reps: usize,
 ) -> (f64, f64) {
     let params = Params {
@@ -105,7 +70,7 @@ fn main() {
         "{:>5} {:>6} {:>7} {:>9} {:>12} {:>12} {:>9}",
         "size", "model", "threads", "MLUPS", "bw GB/s", "limit MLUPS", "fraction"
     );
-    let mut stream = Stream::new();
+    let mut stream = Bandwidth::new();
     for threads in [1usize, 2] {
         let pool = Arc::new(
             rayon::ThreadPoolBuilder::new()

@@ -6,24 +6,16 @@
 
 use std::time::Instant;
 
-use network::{Contact, NetworkOptions, Timings, metrics_timed};
+use testkit::median;
 
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(|a, b| a.partial_cmp(b).unwrap());
-    v[v.len() / 2]
-}
+use network::{Contact, NetworkOptions, Timings, metrics_timed};
 
 /// `n` points on the periodic unit cube joined when closer than the radius giving
 /// mean degree `k`; binned in cells of that radius.
 fn contact_network(n: usize, k: f64, seed: u64) -> Vec<Contact> {
     let r = (k / (n as f64 * 4.0 / 3.0 * std::f64::consts::PI)).cbrt();
-    let mut s = seed;
-    let mut next = || {
-        s = s
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (s >> 11) as f64 / (1u64 << 53) as f64
-    };
+    let mut rng = testkit::Lcg::new(seed);
+    let mut next = || rng.uniform();
     let pts: Vec<[f64; 3]> = (0..n).map(|_| [next(), next(), next()]).collect();
     let m = (1.0 / r).floor() as usize;
     let cell = |p: &[f64; 3]| p.map(|x| ((x * m as f64) as usize).min(m - 1));

@@ -35,7 +35,7 @@ impl State {
 }
 
 /// A system that steps.
-pub trait Engine: Send {
+pub trait Engine: Send + Sync {
     /// Advances one step.
     fn advance(&mut self) -> Result<(), RunError>;
     /// Brings what is derived from the state on demand up to date (the held particles'

@@ -78,7 +78,7 @@ pub struct Build<'a> {
 }
 
 /// A built case: an engine and the run hooks of its kind.
-pub trait Model: Send {
+pub trait Model: Send + Sync {
     /// The engine that steps.
     fn engine(&self) -> &dyn Engine;
     /// The engine, mutably.

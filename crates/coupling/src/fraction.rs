@@ -285,13 +285,8 @@ mod tests {
     fn the_sampled_fraction_is_the_mean_of_the_leaf_ramps() {
         // The early decisions (wholly inside or outside) must not change the value: the
         // sampler against every leaf evaluated, at random cells around the surface.
-        let mut seed = 5u64;
-        let mut rnd = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (seed >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rng = testkit::Lcg::new(5u64);
+        let mut rnd = || rng.uniform();
         for depth in 0..=3 {
             for r in [0.7, 3.0, 4.7] {
                 let s = Sampler::new(r, depth);

@@ -411,13 +411,8 @@ fn boxed(n: usize, e: Real, friction: Real, gravity: Real, servo: Option<Real>) 
     let r = 5e-4;
     let spacing = 2.05 * r;
     let mut p = Particles::new();
-    let mut s = 12345u64;
-    let mut rnd = || {
-        s = s
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (s >> 11) as Real / (1u64 << 53) as Real - 0.5
-    };
+    let mut rng = testkit::Lcg::new(12345u64);
+    let mut rnd = || rng.centred();
     for k in 0..n {
         for j in 0..n {
             for i in 0..n {

@@ -198,13 +198,8 @@ fn karate_club_matches_the_published_values() {
 /// A random geometric graph: n points in a unit cube, edges closer than r, forces from
 /// a small LCG.
 fn random_geometric(n: usize, r: f64, seed: u64) -> Vec<Contact> {
-    let mut s = seed;
-    let mut next = || {
-        s = s
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (s >> 11) as f64 / (1u64 << 53) as f64
-    };
+    let mut rng = testkit::Lcg::new(seed);
+    let mut next = || rng.uniform();
     let pts: Vec<[f64; 3]> = (0..n).map(|_| [next(), next(), next()]).collect();
     let mut out = Vec::new();
     for i in 0..n {
