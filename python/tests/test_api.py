@@ -87,6 +87,11 @@ def test_run_results_shapes_units_and_the_cli_agree(tmp_path, lbdem_binary):
     # An existing folder is refused.
     with pytest.raises(lbdem.SolverError, match="exists"):
         lbdem.run(case, tmp_path / "py", progress=False)
+    # One class per error variant, not by message.
+    with pytest.raises(lbdem.OutputExistsError):
+        lbdem.run(case, tmp_path / "py", progress=False)
+    assert issubclass(lbdem.OutputExistsError, lbdem.OutputError)
+    assert issubclass(lbdem.UnstableError, lbdem.SolverError)
 
 
 def _geometric_graph(n=400, radius=0.09, seed=3):

@@ -104,6 +104,21 @@ def test_network_of_a_real_packing_equals_networkx():
     assert np.abs(sim.particles.position - x0).max() < 1e-4  # a compacted packing stays put
 
 
+def test_an_exported_state_continues_bit_for_bit_in_a_fresh_simulation():
+    whole = lbdem.Simulation(SETTLING, threads=2).step(20)
+    state = whole.export_state()
+    resumed = lbdem.Simulation(SETTLING, threads=1).import_state(state)
+    assert resumed.steps == 20
+    whole.step(20)
+    resumed.step(20)
+    assert np.array_equal(whole.particles.position, resumed.particles.position)
+    assert np.array_equal(whole.fluid.velocity, resumed.fluid.velocity)
+    channel = lbdem.Simulation({"kind": "channel", "lattice": {"dx": 1e-4, "tau": 0.8},
+                                "channel": {"width": 1.6e-3, "acceleration": 1e-4}})
+    with pytest.raises(lbdem.StateError, match="a fluid"):
+        resumed.import_state(channel.export_state())
+
+
 def test_bad_input_raises():
     with pytest.raises(lbdem.CaseError, match="sphere.diameter"):
         lbdem.Simulation({**SETTLING, "sphere": {"diameter": -1.0}})

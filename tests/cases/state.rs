@@ -154,3 +154,47 @@ fn a_state_of_another_kind_of_system_is_refused() {
     assert!(matches!(err, lbdem::RunError::State(_)), "{err}");
     assert!(err.to_string().contains("a fluid"), "{err}");
 }
+
+#[test]
+fn a_non_finite_state_stops_with_the_step_the_place_and_the_fix() {
+    // A fluid poisoned at one node through its state.
+    let channel = Case::parse(
+        "kind = \"channel\"\n[lattice]\ndx = 1.0e-4\n[channel]\nwidth = 1.6e-3\nacceleration = 1.0e-4\n",
+        None,
+    )
+    .unwrap();
+    let mut sim = Simulation::new(&channel, Some(1)).unwrap();
+    sim.step(3).unwrap();
+    let State::Fluid(mut s) = sim.export_state() else {
+        panic!("a fluid")
+    };
+    let node = sim.solver().unwrap().geometry().index(0, 0, 5);
+    s.populations[node] = f64::NAN;
+    sim.import_state(&State::Fluid(s)).unwrap();
+    // No step: the check of the state as it is (one step would spread it to z = 4).
+    match sim.step(0).unwrap_err() {
+        lbdem::RunError::Unstable {
+            step, place, hint, ..
+        } => {
+            assert_eq!(step, 3);
+            assert_eq!(place, "node (0, 0, 5)");
+            assert!(hint.contains("channel.acceleration"), "{hint}");
+        }
+        e => panic!("{e}"),
+    }
+    // A particle poisoned through its state.
+    let dem = Case::parse(&example("dem_outlet.toml"), None).unwrap();
+    let mut sim = Simulation::new(&dem, Some(1)).unwrap();
+    let State::Particles(mut s) = sim.export_state() else {
+        panic!("particles")
+    };
+    s.particles.velocity[7].x = f64::INFINITY;
+    let id = s.particles.id[7];
+    sim.import_state(&State::Particles(s)).unwrap();
+    let err = sim.step(1).unwrap_err();
+    assert!(
+        matches!(&err, lbdem::RunError::Unstable { place, .. } if *place == format!("particle {id}")),
+        "{err}"
+    );
+    assert!(err.to_string().contains("run.dt"), "{err}");
+}

@@ -61,11 +61,17 @@ impl NeighborList {
         }
         let rmax = radius.iter().copied().fold(0.0, Real::max);
         let cell = 2.0 * rmax + self.skin;
-        let mut lo = position[0];
-        let mut hi = position[0];
-        for x in position {
+        // The box of the finite positions: a non-finite one (an unstable state, which
+        // the run's guard reports after the step) lands in a corner cell and pairs with
+        // nothing, instead of sizing the grid.
+        let mut lo = Vec3::repeat(Real::INFINITY);
+        let mut hi = Vec3::repeat(Real::NEG_INFINITY);
+        for x in position.iter().filter(|x| x.iter().all(|c| c.is_finite())) {
             lo = lo.inf(x);
             hi = hi.sup(x);
+        }
+        if lo.x > hi.x {
+            (lo, hi) = (Vec3::zeros(), Vec3::zeros());
         }
         let dims: [usize; 3] =
             [0, 1, 2].map(|d| (((hi[d] - lo[d]) / cell).floor() as usize + 1).min(1 << 10));
