@@ -4,7 +4,7 @@
 use rayon::prelude::*;
 
 use crate::bond::{BreakMode, BreakRecord};
-use crate::contact::{Coefficients, ContactInput, hertz_mindlin};
+use crate::contact::{BondInput, Coefficients, ContactInput, bond_force, hertz_mindlin};
 use crate::math::{Real, Vec3};
 use crate::system::{DemSystem, NO_BOND, PairOut};
 
@@ -123,23 +123,13 @@ impl DemSystem {
                 let (ri, rj) = (p.radius[i], p.radius[j]);
                 let vi = p.velocity[i] + p.angular_velocity[i].cross(&(n * ri));
                 let vj = p.velocity[j] + p.angular_velocity[j].cross(&(-n * rj));
-                let v = vj - vi;
-                let vn = v.dot(&n);
-                let vt = v - n * vn;
-                let len = b.shear.norm();
-                let mut u = b.shear - n * n.dot(&b.shear);
-                let pl = u.norm();
-                if pl > 0.0 {
-                    u *= len / pl;
-                }
-                u += vt * dt;
-                b.shear = u;
-                let tension = b.kn * (dist - b.rest_length);
-                let fs_spring = -u * b.ks;
-                b.normal_force = tension;
-                b.shear_force = fs_spring.norm();
-                let force =
-                    -n * (tension + b.normal_damping * vn) + fs_spring - vt * b.shear_damping;
+                let input = BondInput {
+                    normal: n,
+                    distance: dist,
+                    relative_velocity: vj - vi,
+                    dt,
+                };
+                let force = bond_force(b, &input);
                 let ft = force - n * force.dot(&n);
                 out.force = force;
                 out.arm = n.cross(&ft);
