@@ -246,17 +246,10 @@ impl Model for ChannelModel {
         Some(&self.setup.units)
     }
     fn guards(&self) -> Guards {
-        let key = self.case.force_key();
-        Guards {
-            max_mach: self.case.lattice.max_mach,
-            unstable_fix: format!("reduce {key} or raise lattice.tau"),
-            mach_fix: format!("reduce {key}"),
-            particle_fix: String::new(),
-        }
+        Guards::lattice(self.case.lattice.max_mach, self.case.force_key())
     }
     fn schedule(&self) -> Schedule {
-        let r = &self.case.run;
-        Schedule::steady(r.max_steps, r.check_interval, r.tolerance)
+        Schedule::steady(&self.case.run)
     }
     fn observe(&mut self, sums: Option<&lbm::FluidSums>, _: u64) -> Result<Observation, RunError> {
         let sums = sums.expect("a fluid");

@@ -259,16 +259,10 @@ impl Model for FixedModel {
         Some(&self.setup.units)
     }
     fn guards(&self) -> Guards {
-        Guards {
-            max_mach: self.case.lattice.max_mach,
-            unstable_fix: "reduce flow.acceleration or raise lattice.tau".into(),
-            mach_fix: "reduce flow.acceleration".into(),
-            particle_fix: String::new(),
-        }
+        Guards::lattice(self.case.lattice.max_mach, "flow.acceleration")
     }
     fn schedule(&self) -> Schedule {
-        let r = &self.case.run;
-        Schedule::steady(r.max_steps, r.check_interval, r.tolerance)
+        Schedule::steady(&self.case.run)
     }
     /// The drag (or, on a spinning sphere, the torque about its axis) is watched.
     fn observe(&mut self, sums: Option<&lbm::FluidSums>, _: u64) -> Result<Observation, RunError> {

@@ -134,6 +134,17 @@ pub struct Guards {
 }
 
 impl Guards {
+    /// Guards of a fluid driven by the force that `force_key` sets: reduce it (or raise
+    /// τ) when the state goes unstable or too fast.
+    pub fn lattice(max_mach: f64, force_key: &str) -> Self {
+        Self {
+            max_mach,
+            unstable_fix: format!("reduce {force_key} or raise lattice.tau"),
+            mach_fix: format!("reduce {force_key}"),
+            particle_fix: String::new(),
+        }
+    }
+
     /// Guards of a DEM-only kind.
     pub fn particles(fix: &str) -> Self {
         Self {
@@ -164,13 +175,13 @@ pub struct Schedule {
 }
 
 impl Schedule {
-    /// A steady-state schedule: `max_steps`, checks every `check_interval` steps,
-    /// steady below `tolerance`.
-    pub fn steady(max_steps: u64, check_interval: u64, tolerance: f64) -> Self {
+    /// The steady-state schedule of a `[run]` section: `run.max_steps`, checks every
+    /// `run.check_interval` steps, steady below `run.tolerance`.
+    pub fn steady(run: &crate::case::RunSection) -> Self {
         Self {
-            max_steps,
-            check_interval,
-            tolerance: Some(tolerance),
+            max_steps: run.max_steps,
+            check_interval: run.check_interval,
+            tolerance: Some(run.tolerance),
             per_step: false,
             record_initial: false,
             snapshots: false,

@@ -375,16 +375,10 @@ impl Model for PermeabilityModel {
         Some(&self.setup.units)
     }
     fn guards(&self) -> Guards {
-        Guards {
-            max_mach: self.case.lattice.max_mach,
-            unstable_fix: "reduce run.force_lattice or raise lattice.tau".into(),
-            mach_fix: "reduce run.force_lattice".into(),
-            particle_fix: String::new(),
-        }
+        Guards::lattice(self.case.lattice.max_mach, "run.force_lattice")
     }
     fn schedule(&self) -> Schedule {
-        let r = &self.case.run;
-        Schedule::steady(r.max_steps, r.check_interval, r.tolerance)
+        Schedule::steady(&self.case.run)
     }
     fn observe(&mut self, sums: Option<&lbm::FluidSums>, _: u64) -> Result<Observation, RunError> {
         let sums = sums.expect("a fluid");
