@@ -44,8 +44,9 @@ pub fn median(mut v: Vec<f64>) -> f64 {
 /// The memory-bandwidth reference of the D3Q19 roofline: an in-place update
 /// `a[i] = a[i]·s + t` of 19 arrays at once, laid out as the lattice's populations
 /// (one allocation, arrays a stride of the node count rounded up to 4 KiB plus three
-/// cache lines apart), each thread streaming its range of nodes through all 19 — the
-/// access of the AA pattern, 2 × 19 × 8 bytes per node and no write-allocate traffic.
+/// cache lines apart), each thread streaming its range of nodes through all 19 in
+/// blocks of 8 nodes — the access of the AA pattern, 19 streams in flight, 2 × 19 × 8
+/// bytes per node and no write-allocate traffic.
 pub struct Bandwidth {
     data: Vec<f64>,
     nodes: usize,
@@ -87,9 +88,15 @@ impl Bandwidth {
         }
         pool.install(|| {
             chunks.par_iter_mut().for_each(|arrays| {
-                for a in arrays.iter_mut() {
-                    for v in a.iter_mut() {
-                        *v = *v * 0.999_999 + 1e-7;
+                // Node blocks of 8 through all 19 arrays, as the kernel's bundles go:
+                // 19 streams in flight at once.
+                let len = arrays[0].len();
+                for b in (0..len).step_by(8) {
+                    let e = (b + 8).min(len);
+                    for a in arrays.iter_mut() {
+                        for v in a[b..e].iter_mut() {
+                            *v = *v * 0.999_999 + 1e-7;
+                        }
                     }
                 }
             })
