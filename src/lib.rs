@@ -1,8 +1,9 @@
 //! lbdem: coupled lattice-Boltzmann / discrete-element simulation of sand production.
 //!
 //! The root package holds what the engines do not: case files (TOML in SI units) and
-//! their validation, unit conversion, the case runners, HDF5 output and the `lbdem`
-//! command line. The engines live in their own crates and are re-exported here.
+//! their validation, unit conversion, the case kinds and the run driver, HDF5 output
+//! and the `lbdem` command line. The engines live in their own crates and are
+//! re-exported here. docs/architecture.md is the map.
 
 pub mod analysis;
 pub mod case;
