@@ -35,6 +35,7 @@ mod cases {
     mod examples;
     mod network;
     mod output;
+    mod sand_production;
     mod simulation;
     mod state;
 }

@@ -283,6 +283,19 @@ class Simulation:
         return _frozen(self._inner.bonds())
 
     @property
+    def produced_mass(self) -> float:
+        """Mass (kg) of the grains that left through the outlet hole so far
+        (``sand_production``; ``dem``: through any hole)."""
+        return self._inner.produced_mass
+
+    @property
+    def produced(self) -> Arrays:
+        """The produced-grain log: ``id`` (n,) uint64; ``time_s``, ``mass_kg``,
+        ``radius_m`` (n,) float64; ``position`` (m, where it crossed) and ``velocity``
+        (m/s) (n, 3) float64."""
+        return _frozen(self._inner.produced())
+
+    @property
     def fluid(self) -> Optional[Arrays]:
         """``velocity`` (nx, ny, nz, 3) m/s, ``density`` (nx, ny, nz) kg/m³,
         ``solid_fraction`` (nx, ny, nz) (γ of the particles), ``solid`` (nx, ny, nz) uint8

@@ -1,7 +1,9 @@
 """Matplotlib figures of lbdem results, redrawn from ``results.h5`` files: the
 settling-sphere history (the paper's Fig. 5a), the cumulative error against Re and
 resolution (Fig. 5b), the degree distribution of a contact network (Figs. 8–9 style),
-the permeability convergence, and a 3-D force-chain picture (Fig. 7 style).
+the permeability convergence, a 3-D force-chain picture (Fig. 7 style), and of
+sand-production runs the cumulative produced sand (Figs. 11–13) and the sample's
+porosity and permeability against time (Fig. 10a).
 
 Every function returns the matplotlib Figure; ``savefig`` it (no display needed)."""
 
@@ -116,5 +118,47 @@ def force_chains(particles: Mapping[str, np.ndarray], contacts: Mapping[str, np.
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_zlabel("z (m)")
+    fig.tight_layout()
+    return fig
+
+
+def _results_list(results) -> list:
+    return [results] if isinstance(results, Results) else list(results)
+
+
+def produced_sand(results, labels: Optional[Sequence[str]] = None, unit: str = "g"):
+    """Figs. 11–13: cumulative produced sand mass against time for one or several
+    ``sand_production`` runs on one axes (``unit``: ``"g"`` or ``"kg"``)."""
+    plt = _plt()
+    scale = {"g": 1e3, "kg": 1.0}[unit]
+    fig, ax = plt.subplots(figsize=(5.5, 3.8))
+    for k, r in enumerate(_results_list(results)):
+        ts = r.timeseries(as_frame=False)
+        label = labels[k] if labels else r.folder
+        ax.plot(ts["time_s"], scale * ts["produced_mass_kg"], label=label)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel(f"cumulative produced sand ({unit})")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def sample_evolution(results, labels: Optional[Sequence[str]] = None):
+    """Fig. 10a: the sample's porosity and k/k₀ (Darcy, from the pressure drop)
+    against time; k/k₀ is drawn once k₀ is known (the flow has developed)."""
+    plt = _plt()
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 3.6))
+    for k, r in enumerate(_results_list(results)):
+        ts = r.timeseries(as_frame=False)
+        label = labels[k] if labels else r.folder
+        a1.plot(ts["time_s"], ts["porosity"], label=label)
+        ratio = np.asarray(ts["permeability_ratio"], dtype=float)
+        shown = ratio > 0
+        a2.plot(ts["time_s"][shown], ratio[shown], label=label)
+    a1.set_xlabel("time (s)")
+    a1.set_ylabel("porosity")
+    a2.set_xlabel("time (s)")
+    a2.set_ylabel("k / k₀")
+    a1.legend(fontsize=8)
     fig.tight_layout()
     return fig

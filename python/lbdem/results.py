@@ -92,6 +92,17 @@ class Results:
         """``i``, ``j`` (ids), ``normal_force``, ``tangential_force`` N, ``bonded``."""
         return self._group("contacts")
 
+    def produced(self) -> Dict[str, np.ndarray]:
+        """The produced-grain log (``sand_production``; ``dem``: the removed particles):
+        ``id``, ``time_s``, ``mass_kg``, ``radius_m``, ``position`` (n, 3) m where it
+        crossed, ``velocity`` (n, 3) m/s; empty arrays when none left."""
+        return self._group("removed")
+
+    def breaks(self) -> Dict[str, np.ndarray]:
+        """The broken-bond log: ``i``, ``j`` (ids), ``time_s``, ``position`` (n, 3) m,
+        ``shear`` (1 shear, 0 tension), ``normal_force``, ``shear_force`` N."""
+        return self._group("breaks")
+
     def snapshots(self) -> List[str]:
         """Names of the snapshots in time order (``dem`` runs)."""
         with self._open() as f:

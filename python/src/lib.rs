@@ -462,6 +462,35 @@ impl PySimulation {
         Ok(Some(d))
     }
 
+    /// Mass (kg) of the particles that left through an outlet hole so far (0 without
+    /// particles).
+    #[getter]
+    fn produced_mass(&self) -> f64 {
+        self.sim
+            .dem()
+            .map_or(0.0, |d| d.removed.iter().map(|r| r.mass).sum())
+    }
+
+    /// The produced-grain log (particles that left through a hole): id (uint64),
+    /// time_s, mass_kg, radius_m (n,) and position, velocity (n, 3) where they crossed.
+    fn produced<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let empty = Vec::new();
+        let r = self.sim.dem().map_or(&empty, |d| &d.removed);
+        let d = PyDict::new(py);
+        d.set_item("id", column(py, r.iter().map(|x| x.id).collect::<Vec<_>>()))?;
+        let f = |g: fn(&lbdem::dem::RemovalRecord) -> f64| {
+            column(py, r.iter().map(g).collect::<Vec<f64>>())
+        };
+        d.set_item("time_s", f(|x| x.time))?;
+        d.set_item("mass_kg", f(|x| x.mass))?;
+        d.set_item("radius_m", f(|x| x.radius))?;
+        let pos: Vec<_> = r.iter().map(|x| x.position).collect();
+        let vel: Vec<_> = r.iter().map(|x| x.velocity).collect();
+        d.set_item("position", rows3(py, &pos)?)?;
+        d.set_item("velocity", rows3(py, &vel)?)?;
+        Ok(d)
+    }
+
     /// Force-carrying contacts and intact bonds: i, j (particle ids, uint64),
     /// normal_force, tangential_force (magnitudes, N), bonded (bool).
     fn contacts<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {

@@ -147,3 +147,41 @@ def test_ctrl_c_stops_a_long_step_between_chunks():
     with pytest.raises(KeyboardInterrupt):
         lbdem.Simulation(lbdem.Case.from_str(big))
     timer.cancel()
+
+
+SAND = """kind = "sand_production"
+[domain]
+length = 0.008
+width = 0.005
+sample_length = 0.004
+outlet_diameter = 0.003
+[bonds]
+tensile_strength = 5e5
+[injection]
+rate = 1.25e-7
+[lattice]
+dx = 2.5e-4
+[run]
+duration = 0.002
+output_interval = 0.0004
+"""
+
+
+def test_sand_production_runs_steps_and_plots(tmp_path):
+    import lbdem.plot
+
+    case = lbdem.Case.from_str(SAND)
+    sim = lbdem.Simulation(case, threads=2)
+    m0 = sim.particles.mass.sum()
+    sim.step(5)
+    log = sim.produced
+    assert log["position"].shape == (len(log["id"]), 3)
+    assert abs(m0 - sim.particles.mass.sum() - sim.produced_mass) <= 1e-12 * m0
+    res = lbdem.run(case, out=str(tmp_path / "sand"))
+    ts = res.timeseries(as_frame=False)
+    assert ts["produced_mass_kg"][-1] == res.summary["produced_mass_kg"]
+    assert set(res.produced()) >= {"id", "time_s", "mass_kg", "radius_m", "position", "velocity"}
+    for fig, name in [(lbdem.plot.produced_sand([res, res], labels=["a", "b"]), "p.png"),
+                      (lbdem.plot.sample_evolution(res), "s.png")]:
+        fig.savefig(tmp_path / name)
+        assert (tmp_path / name).stat().st_size > 1000

@@ -16,6 +16,10 @@ pub use crate::kinds::packing::{BondsSection, CompactionSection, ConfinementName
 pub use crate::kinds::permeability::{
     PermeabilityCase, PermeabilitySetup, StructureSection, StructureType,
 };
+pub use crate::kinds::sand_production::{
+    BrineSection, FluidOutlet, GrainsSection, HoleOpens, SandDomain, SandLattice,
+    SandProductionCase, SandRun, SandSetup, UpstreamFace,
+};
 pub use crate::kinds::settling_sphere::{
     Enclosure, Placement, SettlingDomain, SettlingRun, SettlingSetup, SettlingSphereCase,
     SphereSection, schiller_naumann_speed,

@@ -224,9 +224,9 @@ impl SampleSection {
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CouplingSection {
-    /// `"noble_torczynski"` (Eq. 22, default) or `"solid_fraction"` (`B = γ`).
-    #[serde(default)]
-    pub weighting: WeightingName,
+    /// `"noble_torczynski"` (Eq. 22) or `"solid_fraction"` (`B = γ`); the kind's
+    /// default when absent (Eq. 22 but for `sand_production`).
+    pub weighting: Option<WeightingName>,
     /// `"node"` (default) or `"centroid"`: the point of a covered cell whose rigid-body
     /// velocity it is given (and the arm of its torque).
     #[serde(default)]
@@ -251,7 +251,7 @@ fn d_max_disp() -> f64 {
 impl Default for CouplingSection {
     fn default() -> Self {
         Self {
-            weighting: WeightingName::default(),
+            weighting: None,
             surface_point: SurfacePointName::default(),
             depth: d_depth(),
             substeps: None,
@@ -291,9 +291,14 @@ impl CouplingSection {
         }
     }
 
-    /// The coupling crate's weighting.
+    /// The coupling crate's weighting (Eq. 22 when absent).
     pub fn weighting(&self) -> Weighting {
-        match self.weighting {
+        self.weighting_or(WeightingName::NobleTorczynski)
+    }
+
+    /// The coupling crate's weighting, `default` when absent.
+    pub fn weighting_or(&self, default: WeightingName) -> Weighting {
+        match self.weighting.unwrap_or(default) {
             WeightingName::NobleTorczynski => Weighting::NobleTorczynski,
             WeightingName::SolidFraction => Weighting::SolidFraction,
         }

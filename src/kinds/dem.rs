@@ -12,7 +12,7 @@ use crate::case::{Context, Derived, MaterialSection, SampleSection};
 use crate::driver::RunStats;
 use crate::engine::Engine;
 use crate::error::{CaseError, RunError};
-use crate::output::{Column, OutputDir, ResultsFile, write_dem_state};
+use crate::output::{OutputDir, ResultsFile, write_dem_records, write_dem_state};
 use crate::units::Units;
 
 /// `[[particles]]`: one listed sphere.
@@ -167,6 +167,8 @@ impl DemCase {
                     count: s.count,
                     radii: s.radii(),
                     box_size: Vec3::from(s.box_size),
+                    origin: Vec3::zeros(),
+                    hole: None,
                     material: m,
                     seed: s.seed,
                     stress: 0.0,
@@ -374,7 +376,7 @@ impl Model for DemModel {
     ) -> Result<Map<String, Value>, RunError> {
         let sys = &self.sys;
         write_dem_state(results, "", sys)?;
-        write_records(results, sys)?;
+        write_dem_records(results, sys)?;
         let mut out = Map::new();
         out.insert("particle_count".into(), json!(sys.particles.len()));
         out.insert("removed_count".into(), json!(sys.removed.len()));
@@ -389,48 +391,6 @@ impl Model for DemModel {
         );
         Ok(out)
     }
-}
-
-/// `/removed` (the particles that left through a hole) and `/breaks` (the bonds that
-/// failed).
-fn write_records(results: &ResultsFile, sys: &DemSystem) -> Result<(), RunError> {
-    let ids: Vec<u64> = sys.removed.iter().map(|r| r.id).collect();
-    let t: Vec<f64> = sys.removed.iter().map(|r| r.time).collect();
-    let m: Vec<f64> = sys.removed.iter().map(|r| r.mass).collect();
-    results.write_columns(
-        "removed",
-        &[
-            Column::U64("id", &ids),
-            Column::F64("time_s", &t, 1),
-            Column::F64("mass_kg", &m, 1),
-        ],
-    )?;
-    let (bi, bj): (Vec<u64>, Vec<u64>) = sys.breaks.iter().map(|b| (b.i, b.j)).unzip();
-    let bt: Vec<f64> = sys.breaks.iter().map(|b| b.time).collect();
-    let bp: Vec<f64> = sys
-        .breaks
-        .iter()
-        .flat_map(|b| [b.position.x, b.position.y, b.position.z])
-        .collect();
-    let bm: Vec<u8> = sys
-        .breaks
-        .iter()
-        .map(|b| u8::from(b.mode == dem::BreakMode::Shear))
-        .collect();
-    let bn: Vec<f64> = sys.breaks.iter().map(|b| b.normal_force).collect();
-    let bs: Vec<f64> = sys.breaks.iter().map(|b| b.shear_force).collect();
-    results.write_columns(
-        "breaks",
-        &[
-            Column::U64("i", &bi),
-            Column::U64("j", &bj),
-            Column::F64("time_s", &bt, 1),
-            Column::F64("position", &bp, 3),
-            Column::U8("shear", &bm),
-            Column::F64("normal_force", &bn, 1),
-            Column::F64("shear_force", &bs, 1),
-        ],
-    )
 }
 
 fn d_dtf() -> f64 {

@@ -13,6 +13,7 @@ pub mod dem;
 pub mod fixed_sphere_drag;
 pub mod packing;
 pub mod permeability;
+pub mod sand_production;
 pub mod settling_sphere;
 
 use std::any::Any;
@@ -37,6 +38,7 @@ pub const REGISTRY: &[Registration] = &[
     register::<fixed_sphere_drag::FixedSphereDragCase>(),
     register::<packing::PackingCase>(),
     register::<permeability::PermeabilityCase>(),
+    register::<sand_production::SandProductionCase>(),
     register::<settling_sphere::SettlingSphereCase>(),
 ];
 

@@ -157,6 +157,8 @@ impl PackingCase {
             count: s.count,
             radii: s.radii(),
             box_size: dem::math::Vec3::from(s.box_size),
+            origin: dem::math::Vec3::zeros(),
+            hole: None,
             material: self.material.material(),
             seed: s.seed,
             stress: self.compaction.stress,

@@ -1,5 +1,5 @@
 //! The DEM state as `results.h5` groups: `particles`, `bonds`, `contacts` and
-//! `walls` (docs/output.md).
+//! `walls`, and the logs `removed` and `breaks` (docs/output.md).
 
 use dem::DemSystem;
 
@@ -91,6 +91,61 @@ pub(crate) fn write_dem_state(
             Column::F64("point", &wp, 3),
             Column::F64("normal", &wn, 3),
             Column::F64("stress", &ws, 1),
+        ],
+    )
+}
+
+/// `/removed` (the particles that left through a hole: id, time, mass, radius, where
+/// they crossed and their velocity) and `/breaks` (the bonds that failed), replaced
+/// whole at each call.
+pub(crate) fn write_dem_records(results: &ResultsFile, sys: &DemSystem) -> Result<(), RunError> {
+    let r = &sys.removed;
+    let ids: Vec<u64> = r.iter().map(|x| x.id).collect();
+    let t: Vec<f64> = r.iter().map(|x| x.time).collect();
+    let m: Vec<f64> = r.iter().map(|x| x.mass).collect();
+    let rad: Vec<f64> = r.iter().map(|x| x.radius).collect();
+    let pos: Vec<f64> = r
+        .iter()
+        .flat_map(|x| [x.position.x, x.position.y, x.position.z])
+        .collect();
+    let vel: Vec<f64> = r
+        .iter()
+        .flat_map(|x| [x.velocity.x, x.velocity.y, x.velocity.z])
+        .collect();
+    results.write_columns(
+        "removed",
+        &[
+            Column::U64("id", &ids),
+            Column::F64("time_s", &t, 1),
+            Column::F64("mass_kg", &m, 1),
+            Column::F64("radius_m", &rad, 1),
+            Column::F64("position", &pos, 3),
+            Column::F64("velocity", &vel, 3),
+        ],
+    )?;
+    let b = &sys.breaks;
+    let (bi, bj): (Vec<u64>, Vec<u64>) = b.iter().map(|x| (x.i, x.j)).unzip();
+    let bt: Vec<f64> = b.iter().map(|x| x.time).collect();
+    let bp: Vec<f64> = b
+        .iter()
+        .flat_map(|x| [x.position.x, x.position.y, x.position.z])
+        .collect();
+    let bm: Vec<u8> = b
+        .iter()
+        .map(|x| u8::from(x.mode == dem::BreakMode::Shear))
+        .collect();
+    let bn: Vec<f64> = b.iter().map(|x| x.normal_force).collect();
+    let bs: Vec<f64> = b.iter().map(|x| x.shear_force).collect();
+    results.write_columns(
+        "breaks",
+        &[
+            Column::U64("i", &bi),
+            Column::U64("j", &bj),
+            Column::F64("time_s", &bt, 1),
+            Column::F64("position", &bp, 3),
+            Column::U8("shear", &bm),
+            Column::F64("normal_force", &bn, 1),
+            Column::F64("shear_force", &bs, 1),
         ],
     )
 }

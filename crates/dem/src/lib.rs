@@ -28,8 +28,9 @@ pub use forces::ContactRecord;
 pub use material::{Material, PairParams, rayleigh_time_step, restitution_damping};
 pub use neighbor::NeighborList;
 pub use packing::{
-    Confinement, Packing, PackingSpec, RadiusDistribution, generate as generate_packing,
-    generate_observed as generate_packing_observed, random_sample, unbalanced_force_ratio,
+    Compaction, Confinement, Packing, PackingSpec, RadiusDistribution, box_porosity, box_volume,
+    compact, generate as generate_packing, generate_observed as generate_packing_observed,
+    random_sample, unbalanced_force_ratio, update_areas,
 };
 pub use particles::Particles;
 pub use state::DemState;

@@ -1,5 +1,6 @@
 //! The outlet: particles whose centre crosses a wall inside its hole leave the system,
-//! and their id, mass, place and velocity are recorded.
+//! and their id, mass, radius, place and velocity are recorded. Walls can be taken
+//! away (a sample's face set free).
 
 use crate::system::{DemSystem, RemovalRecord};
 
@@ -21,6 +22,7 @@ impl DemSystem {
                     time: self.time,
                     id: p.id[i],
                     mass: p.mass[i],
+                    radius: p.radius[i],
                     position: x,
                     velocity: p.velocity[i],
                 });
@@ -44,5 +46,51 @@ impl DemSystem {
                 i += 1;
             }
         }
+    }
+}
+
+impl DemSystem {
+    /// Takes wall `k` away (its contacts end; the other walls keep their springs and
+    /// their order, shifted down by one). Returns the wall.
+    ///
+    /// # Panics
+    /// If there is no wall `k`.
+    pub fn remove_wall(&mut self, k: usize) -> crate::wall::Wall {
+        let nw = self.walls.len();
+        assert!(k < nw, "no wall {k} of {nw}");
+        let n = self.particles.len();
+        fn keep<T: Copy>(rows: &mut Vec<T>, n: usize, width: usize, k: usize) {
+            *rows = (0..n)
+                .flat_map(|i| {
+                    (0..width)
+                        .filter(move |&w| w != k)
+                        .map(move |w| i * width + w)
+                })
+                .map(|r| rows[r])
+                .collect();
+        }
+        let nwk = nw.max(1);
+        keep(&mut self.wall_springs, n, nwk, k);
+        keep(&mut self.wall_out, n, nwk, k);
+        if nw == 1 {
+            // One row per particle is kept for the empty wall set.
+            self.wall_springs = vec![crate::math::Vec3::zeros(); n];
+            self.wall_out = vec![(crate::math::Vec3::zeros(), 0.0); n];
+        }
+        let drop_bit = |m: u8| {
+            let low = m & ((1u8 << k) - 1);
+            let high = (m >> (k + 1)) << k;
+            low | high
+        };
+        for m in self.wall_touch.iter_mut().chain(self.wall_near.iter_mut()) {
+            *m = drop_bit(*m);
+        }
+        let nm = self.materials.len();
+        self.wall_table.drain(k * nm..(k + 1) * nm);
+        if k < self.wall_reference.len() {
+            self.wall_reference.remove(k);
+        }
+        self.dirty = true;
+        self.walls.remove(k)
     }
 }

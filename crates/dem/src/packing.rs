@@ -51,13 +51,28 @@ impl RadiusDistribution {
     }
 }
 
-/// Which walls are servo-controlled during compaction.
+/// Which walls are servo-controlled during compaction. The six walls of a box are
+/// numbered x-lower, x-upper, y-lower, y-upper, z-lower, z-upper.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Confinement {
-    /// All six walls to the target stress.
+    /// The upper wall of each axis to the target stress (the lower ones fixed).
     Isotropic,
-    /// The four walls normal to y and z (lateral to the flow along x); the x walls fixed.
+    /// The upper walls normal to y and z (lateral to the flow along x); the x walls fixed.
     Lateral,
+    /// The walls marked `true` (at most one per axis, so that opposing servos cannot
+    /// drive each other).
+    Walls([bool; 6]),
+}
+
+impl Confinement {
+    /// Which of the six walls a servo drives.
+    pub fn servo_walls(&self) -> [bool; 6] {
+        match *self {
+            Confinement::Isotropic => [false, true, false, true, false, true],
+            Confinement::Lateral => [false, false, false, true, false, true],
+            Confinement::Walls(w) => w,
+        }
+    }
 }
 
 /// How to make a packing. Compaction runs with Cundall's local damping 0.3 and
@@ -68,8 +83,13 @@ pub struct PackingSpec {
     pub count: usize,
     /// Radii.
     pub radii: RadiusDistribution,
-    /// Initial (loose) box, lower corner at the origin (m).
+    /// Initial (loose) box (m), from `origin`.
     pub box_size: Vec3,
+    /// Lower corner of the box (m); the origin by default.
+    pub origin: Vec3,
+    /// A hole in one of the six walls from the start: `(wall, centre, radius)`; spheres
+    /// that cross it leave (and are recorded in the system's `removed`).
+    pub hole: Option<(usize, Vec3, Real)>,
     /// The spheres' material (walls use it too, frictionless).
     pub material: Material,
     /// Seed of the random generator.
@@ -159,6 +179,7 @@ pub fn random_sample(spec: &PackingSpec) -> Result<Particles, DemError> {
                 r + (spec.box_size.z - 2.0 * r) * rng.uniform(),
             );
             let c = cell_of(&x);
+            let x = x + spec.origin;
             let mut free = true;
             'search: for dz in -1i64..=1 {
                 for dy in -1i64..=1 {
@@ -213,35 +234,31 @@ pub fn generate_observed(
     mut observe: impl FnMut(u64) -> bool,
 ) -> Result<Packing, DemError> {
     let particles = random_sample(spec)?;
-    let l = spec.box_size;
+    let (o, l) = (spec.origin, spec.origin + spec.box_size);
     let wall_material = Material {
         friction: 0.0,
         ..spec.material
     };
     let mut walls = vec![
-        Wall::new(Vec3::zeros(), Vec3::x(), wall_material),
+        Wall::new(o, Vec3::x(), wall_material),
         Wall::new(l, -Vec3::x(), wall_material),
-        Wall::new(Vec3::zeros(), Vec3::y(), wall_material),
+        Wall::new(o, Vec3::y(), wall_material),
         Wall::new(l, -Vec3::y(), wall_material),
-        Wall::new(Vec3::zeros(), Vec3::z(), wall_material),
+        Wall::new(o, Vec3::z(), wall_material),
         Wall::new(l, -Vec3::z(), wall_material),
     ];
-    let rmin = spec.radii.min();
-    let dt = spec.dt_fraction * rayleigh_time_step(rmin, &spec.material);
-    let servo = |axis: usize| match spec.confinement {
-        Confinement::Isotropic => true,
-        Confinement::Lateral => axis != 0,
-    };
-    // One servo wall per axis (the upper one); the lower walls stay fixed, so opposing
-    // servos cannot drive each other.
-    for (k, w) in walls.iter_mut().enumerate() {
-        if k % 2 == 1 && servo(k / 2) {
-            w.servo = Some(Servo {
-                relaxation: 0.01,
-                ..Servo::new(spec.stress, 0.002 * rmin / dt)
+    if let Some((k, centre, radius)) = spec.hole {
+        if k >= 6 {
+            return Err(DemError::InvalidParameter {
+                key: "hole",
+                value: k.to_string(),
+                reason: "the wall of a hole is one of the six walls 0–5".into(),
             });
         }
+        walls[k].hole = Some((centre, radius));
     }
+    let rmin = spec.radii.min();
+    let dt = spec.dt_fraction * rayleigh_time_step(rmin, &spec.material);
     let params = DemParams {
         dt,
         safety: spec.dt_fraction.max(0.25),
@@ -252,29 +269,111 @@ pub fn generate_observed(
     if let Some(pool) = pool {
         sys = sys.with_pool(pool);
     }
+    let compaction = Compaction::of(spec);
+    let (steps, settled) = compact(&mut sys, &compaction, &mut observe);
+    sys.params.local_damping = 0.0;
+    let bonds = match &spec.bonds {
+        Some((b, gap)) => {
+            let made = sys.bond_touching(b, *gap);
+            sys.params.dt = sys.params.dt.min(sys.bond_time_step());
+            made
+        }
+        None => 0,
+    };
+    Ok(Packing {
+        porosity: box_porosity(&sys),
+        coordination: 2.0 * sys.contacts().len() as Real / sys.particles.len() as Real,
+        bonds,
+        steps,
+        settled,
+        wall_stress: sys.walls.iter().map(|w| w.stress()).collect(),
+        system: sys,
+    })
+}
+
+/// A compaction by servo walls: which walls, to what stress, and when it has settled.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Compaction {
+    /// Target compressive stress of every servo wall (Pa).
+    pub stress: Real,
+    /// Which of the six box walls a servo drives.
+    pub servo: [bool; 6],
+    /// Settled when every servo wall is within this relative error of the target …
+    pub stress_tolerance: Real,
+    /// … and the box volume changed by less than this (relative) over the last check
+    /// interval of 200 steps …
+    pub volume_tolerance: Real,
+    /// … and the kinetic energy is below this fraction of the elastic energy, for three
+    /// checks in a row.
+    pub kinetic_tolerance: Real,
+    /// Give up after this many steps (of this compaction).
+    pub max_steps: u64,
+}
+
+impl Compaction {
+    /// The compaction of a packing specification.
+    pub fn of(spec: &PackingSpec) -> Self {
+        Self {
+            stress: spec.stress,
+            servo: spec.confinement.servo_walls(),
+            stress_tolerance: spec.stress_tolerance,
+            volume_tolerance: spec.volume_tolerance,
+            kinetic_tolerance: spec.kinetic_tolerance,
+            max_steps: spec.max_steps,
+        }
+    }
+}
+
+/// Compacts a system whose first six walls are the faces of a box (x-lower, x-upper,
+/// y-lower, …) by servos on the walls `c.servo` marks (relaxation 0.01, each wall
+/// moving at most 0.002 r_min per step), in checks of 200 steps; `observe` gets the
+/// steps done so far and returns `false` to stop. The walls are fixed again at the end
+/// (servos off, at rest). The faces' areas follow the box (less a hole's area). Returns
+/// the steps done and whether it settled.
+pub fn compact(
+    sys: &mut DemSystem,
+    c: &Compaction,
+    observe: &mut impl FnMut(u64) -> bool,
+) -> (u64, bool) {
+    let dt = sys.params.dt;
+    let rmin = sys
+        .particles
+        .radius
+        .iter()
+        .copied()
+        .fold(Real::INFINITY, Real::min);
+    for (k, w) in sys.walls.iter_mut().take(6).enumerate() {
+        if c.servo[k] {
+            w.servo = Some(Servo {
+                relaxation: 0.01,
+                ..Servo::new(c.stress, 0.002 * rmin / dt)
+            });
+        }
+    }
+    let start = sys.steps;
     let mut settled = false;
     let check = 200;
     let mut calm = 0;
-    let mut volume = box_volume(&sys);
-    while sys.steps < spec.max_steps {
-        update_areas(&mut sys);
-        sys.run(check.min(spec.max_steps - sys.steps));
-        if !observe(sys.steps) {
+    let mut volume = box_volume(sys);
+    while sys.steps - start < c.max_steps {
+        update_areas(sys);
+        sys.run(check.min(c.max_steps - (sys.steps - start)));
+        if !observe(sys.steps - start) {
             break;
         }
-        let v = box_volume(&sys);
+        let v = box_volume(sys);
         let volume_change = ((v - volume) / v).abs();
         volume = v;
         let stress_ok = sys
             .walls
             .iter()
+            .take(6)
             .enumerate()
-            .filter(|(k, _)| servo(k / 2))
-            .map(|(_, w)| w)
-            .all(|w| (w.stress() / spec.stress - 1.0).abs() < spec.stress_tolerance);
+            .filter(|(k, _)| c.servo[*k])
+            .all(|(_, w)| (w.stress() / c.stress - 1.0).abs() < c.stress_tolerance);
         let calm_motion =
-            sys.particles.kinetic_energy() < spec.kinetic_tolerance * sys.potential_energy();
-        if stress_ok && volume_change < spec.volume_tolerance && calm_motion {
+            sys.particles.kinetic_energy() < c.kinetic_tolerance * sys.potential_energy();
+        if stress_ok && volume_change < c.volume_tolerance && calm_motion {
             calm += 1;
             if calm >= 3 {
                 settled = true;
@@ -288,32 +387,18 @@ pub fn generate_observed(
         w.servo = None;
         w.velocity = Vec3::zeros();
     }
-    sys.params.local_damping = 0.0;
-    let bonds = match &spec.bonds {
-        Some((b, gap)) => {
-            let made = sys.bond_touching(b, *gap);
-            sys.params.dt = sys.params.dt.min(sys.bond_time_step());
-            made
-        }
-        None => 0,
-    };
-    let v_box = box_volume(&sys);
+    (sys.steps - start, settled)
+}
+
+/// `1 − V_spheres / V_box` of a system in a box of six walls.
+pub fn box_porosity(sys: &DemSystem) -> Real {
     let v_s: Real = sys
         .particles
         .radius
         .iter()
         .map(|r| 4.0 / 3.0 * std::f64::consts::PI * r.powi(3))
         .sum();
-    let contacts = sys.contacts().len();
-    Ok(Packing {
-        porosity: 1.0 - v_s / v_box,
-        coordination: 2.0 * contacts as Real / sys.particles.len() as Real,
-        bonds,
-        steps: sys.steps,
-        settled,
-        wall_stress: sys.walls.iter().map(|w| w.stress()).collect(),
-        system: sys,
-    })
+    1.0 - v_s / box_volume(sys)
 }
 
 /// PFC's mean unbalanced-force ratio: the mean net force on the particles over the
@@ -330,14 +415,16 @@ pub fn unbalanced_force_ratio(sys: &DemSystem) -> Real {
     mean_net / mean_contact
 }
 
-fn box_volume(sys: &DemSystem) -> Real {
+/// Volume of the box of the first six walls (m³).
+pub fn box_volume(sys: &DemSystem) -> Real {
     (sys.walls[1].point.x - sys.walls[0].point.x)
         * (sys.walls[3].point.y - sys.walls[2].point.y)
         * (sys.walls[5].point.z - sys.walls[4].point.z)
 }
 
-/// Sets each wall's area to the current cross-section of the box.
-fn update_areas(sys: &mut DemSystem) {
+/// Sets each of the six walls' area to the current cross-section of the box, less the
+/// area of its hole.
+pub fn update_areas(sys: &mut DemSystem) {
     let ext = Vec3::new(
         sys.walls[1].point.x - sys.walls[0].point.x,
         sys.walls[3].point.y - sys.walls[2].point.y,
@@ -352,6 +439,7 @@ fn update_areas(sys: &mut DemSystem) {
         ext.x * ext.y,
     ];
     for (w, a) in sys.walls.iter_mut().zip(areas) {
-        w.area = a;
+        let hole = w.hole.map_or(0.0, |(_, r)| std::f64::consts::PI * r * r);
+        w.area = (a - hole).max(0.0);
     }
 }

@@ -58,6 +58,8 @@ pub struct RemovalRecord {
     pub id: u64,
     /// Its mass (kg).
     pub mass: Real,
+    /// Its radius (m).
+    pub radius: Real,
     /// Where it crossed (m).
     pub position: Vec3,
     /// Its velocity (m/s).

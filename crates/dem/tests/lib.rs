@@ -575,6 +575,8 @@ fn a_packing_is_compacted_to_the_target_stress_and_bonded() {
             max: 5.5e-4,
         },
         box_size: Vec3::new(9e-3, 9e-3, 9e-3),
+        origin: Vec3::zeros(),
+        hole: None,
         material: material(1e8, 0.3, 2650.0, 0.3, 0.45),
         seed: 7,
         stress: 1e5,

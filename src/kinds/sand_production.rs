@@ -1,0 +1,1625 @@
+//! `kind = "sand_production"`: the project's main job (docs/sand_production.md; the
+//! paper's Sec. 2.5, docs/model.md §6). A polydisperse sample is generated against the
+//! outlet plane, compacted by servo walls to the confining stress, cemented (every
+//! touching pair bonded), and then brine is injected through it: a velocity inlet at
+//! x = 0, a zero-pressure outlet at x = L, the fluid periodic in y and z. Grains leave
+//! only through the circular outlet hole in the middle of the outlet plane; the lateral
+//! walls stay servo-controlled at the confining stress. The run records the produced
+//! sand, the bonds that break, the sample's porosity and permeability, as it goes.
+
+use std::f64::consts::PI;
+use std::sync::atomic::Ordering;
+
+use coupling::{CoupledSystem, Coupler, CouplerParams};
+use dem::math::Vec3;
+use dem::{BondParams, Compaction, Confinement, DemSystem, Servo};
+use lbm::{Face, Geometry, Node};
+use serde::Deserialize;
+use serde_json::{Map, Value, json};
+
+use super::packing::BondsSection;
+use super::{Build, Guards, Kind, Model, Observation, Schedule};
+use crate::case::{
+    CollisionName, Context, CouplingSection, Derived, DistributionName, LatticeSection,
+    WeightingName, cells, positive,
+};
+use crate::driver::{RunStats, lattice_solver, write_fluid};
+use crate::engine::Engine;
+use crate::error::{CaseError, RunError};
+use crate::output::{OutputDir, ResultsFile, write_dem_records, write_dem_state};
+use crate::units::Units;
+
+/// `[domain]`: the box of the fluid and the sample in it (m).
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SandDomain {
+    /// Length along the flow, x (m); 0.06.
+    #[serde(default = "d_length")]
+    pub length: f64,
+    /// Width of the square cross-section, y and z (m); 0.02.
+    #[serde(default = "d_width")]
+    pub width: f64,
+    /// Length of the sample against the outlet plane (m); 0.02.
+    #[serde(default = "d_sample_length")]
+    pub sample_length: f64,
+    /// Diameter of the circular outlet hole at the centre of the outlet plane (m);
+    /// 0.004.
+    #[serde(default = "d_outlet")]
+    pub outlet_diameter: f64,
+}
+fn d_length() -> f64 {
+    0.06
+}
+fn d_width() -> f64 {
+    0.02
+}
+fn d_sample_length() -> f64 {
+    0.02
+}
+fn d_outlet() -> f64 {
+    0.004
+}
+impl Default for SandDomain {
+    fn default() -> Self {
+        Self {
+            length: d_length(),
+            width: d_width(),
+            sample_length: d_sample_length(),
+            outlet_diameter: d_outlet(),
+        }
+    }
+}
+
+/// `[fluid]`: brine by default.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BrineSection {
+    /// Density (kg/m³); 1140.
+    #[serde(default = "d_brine_density")]
+    pub density: f64,
+    /// Dynamic viscosity (Pa s); 1.14e-3.
+    #[serde(default = "d_brine_mu")]
+    pub dynamic_viscosity: f64,
+}
+fn d_brine_density() -> f64 {
+    1140.0
+}
+fn d_brine_mu() -> f64 {
+    1.14e-3
+}
+impl Default for BrineSection {
+    fn default() -> Self {
+        Self {
+            density: d_brine_density(),
+            dynamic_viscosity: d_brine_mu(),
+        }
+    }
+}
+impl BrineSection {
+    /// Kinematic viscosity (m²/s).
+    pub fn nu(&self) -> f64 {
+        self.dynamic_viscosity / self.density
+    }
+}
+
+/// `[grains]`: the sand's size distribution and material.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GrainsSection {
+    /// `"uniform"` (default) or `"lognormal"`.
+    #[serde(default)]
+    pub distribution: DistributionName,
+    /// Smallest radius (m); 4.5e-4.
+    #[serde(default = "d_rmin")]
+    pub radius_min: f64,
+    /// Largest radius (m); 5.5e-4.
+    #[serde(default = "d_rmax")]
+    pub radius_max: f64,
+    /// Log-normal median (m).
+    pub radius_median: Option<f64>,
+    /// Log-normal standard deviation of ln r; 0.2.
+    pub radius_sigma: Option<f64>,
+    /// Number of grains; by default as many as fill the sample at `solid_fraction`.
+    pub count: Option<usize>,
+    /// Solid fraction the default count aims at; 0.6.
+    #[serde(default = "d_solid_fraction")]
+    pub solid_fraction: f64,
+    /// Random seed; 1.
+    #[serde(default = "d_seed")]
+    pub seed: u64,
+    /// Density (kg/m³); 2650 (quartz).
+    #[serde(default = "d_rho_s")]
+    pub density: f64,
+    /// Young's modulus (Pa); 1e10 (overlap ≈ 1.7% of the radius at 3 MPa).
+    #[serde(default = "d_young")]
+    pub young: f64,
+    /// Poisson's ratio; 0.3.
+    #[serde(default = "d_poisson")]
+    pub poisson: f64,
+    /// Friction coefficient; 0.45 (the paper's Table 1).
+    #[serde(default = "d_friction")]
+    pub friction: f64,
+    /// Coefficient of restitution; 0.5.
+    #[serde(default = "d_restitution")]
+    pub restitution: f64,
+    /// Rolling-resistance coefficient; 0.
+    #[serde(default)]
+    pub rolling_friction: f64,
+}
+fn d_rmin() -> f64 {
+    4.5e-4
+}
+fn d_rmax() -> f64 {
+    5.5e-4
+}
+fn d_solid_fraction() -> f64 {
+    0.6
+}
+fn d_seed() -> u64 {
+    1
+}
+fn d_rho_s() -> f64 {
+    2650.0
+}
+fn d_young() -> f64 {
+    1e10
+}
+fn d_poisson() -> f64 {
+    0.3
+}
+fn d_friction() -> f64 {
+    0.45
+}
+fn d_restitution() -> f64 {
+    0.5
+}
+impl Default for GrainsSection {
+    fn default() -> Self {
+        Self {
+            distribution: DistributionName::Uniform,
+            radius_min: d_rmin(),
+            radius_max: d_rmax(),
+            radius_median: None,
+            radius_sigma: None,
+            count: None,
+            solid_fraction: d_solid_fraction(),
+            seed: d_seed(),
+            density: d_rho_s(),
+            young: d_young(),
+            poisson: d_poisson(),
+            friction: d_friction(),
+            restitution: d_restitution(),
+            rolling_friction: 0.0,
+        }
+    }
+}
+
+impl GrainsSection {
+    /// The grains' DEM material.
+    pub fn material(&self) -> dem::Material {
+        dem::Material {
+            density: self.density,
+            young: self.young,
+            poisson: self.poisson,
+            friction: self.friction,
+            restitution: self.restitution,
+            rolling_friction: self.rolling_friction,
+        }
+    }
+
+    /// The radius distribution.
+    pub fn radii(&self) -> dem::RadiusDistribution {
+        match self.distribution {
+            DistributionName::Uniform => dem::RadiusDistribution::Uniform {
+                min: self.radius_min,
+                max: self.radius_max,
+            },
+            DistributionName::Lognormal => dem::RadiusDistribution::LogNormal {
+                median: self
+                    .radius_median
+                    .unwrap_or(0.5 * (self.radius_min + self.radius_max)),
+                sigma: self.radius_sigma.unwrap_or(0.2),
+                min: self.radius_min,
+                max: self.radius_max,
+            },
+        }
+    }
+
+    /// Mean grain volume (m³) of the distribution (uniform: exact; log-normal: of the
+    /// median radius).
+    fn mean_volume(&self) -> f64 {
+        let (a, b) = (self.radius_min, self.radius_max);
+        let mean_r3 = match self.distribution {
+            DistributionName::Uniform if b > a => (b.powi(4) - a.powi(4)) / (4.0 * (b - a)),
+            DistributionName::Uniform => a.powi(3),
+            DistributionName::Lognormal => {
+                let m = self.radius_median.unwrap_or(0.5 * (a + b));
+                let s = self.radius_sigma.unwrap_or(0.2);
+                (m.powi(3) * (4.5 * s * s).exp()).clamp(a.powi(3), b.powi(3))
+            }
+        };
+        4.0 / 3.0 * PI * mean_r3
+    }
+
+    fn validate(&self, ctx: &Context) -> Result<(), CaseError> {
+        let m = self.material();
+        let checks: [(&str, bool, f64, &str); 7] = [
+            (
+                "grains.density",
+                m.density > 0.0,
+                m.density,
+                "must be positive (kg/m³)",
+            ),
+            (
+                "grains.young",
+                m.young > 0.0,
+                m.young,
+                "must be positive (Pa)",
+            ),
+            (
+                "grains.poisson",
+                m.poisson > -1.0 && m.poisson < 0.5,
+                m.poisson,
+                "must be in (−1, 0.5)",
+            ),
+            (
+                "grains.friction",
+                m.friction >= 0.0,
+                m.friction,
+                "must be ≥ 0",
+            ),
+            (
+                "grains.restitution",
+                m.restitution > 0.0 && m.restitution <= 1.0,
+                m.restitution,
+                "must be in (0, 1]",
+            ),
+            (
+                "grains.rolling_friction",
+                m.rolling_friction >= 0.0,
+                m.rolling_friction,
+                "must be ≥ 0",
+            ),
+            (
+                "grains.solid_fraction",
+                self.solid_fraction > 0.3 && self.solid_fraction < 0.7,
+                self.solid_fraction,
+                "must be in (0.3, 0.7): a random packing of spheres",
+            ),
+        ];
+        for (key, ok, v, reason) in checks {
+            if !ok {
+                return Err(ctx.invalid(key, v.to_string(), reason.into()));
+            }
+        }
+        if !(self.radius_min > 0.0 && self.radius_max >= self.radius_min) {
+            return Err(ctx.invalid(
+                "grains.radius_max",
+                self.radius_max.to_string(),
+                format!(
+                    "radii need 0 < radius_min ≤ radius_max (radius_min = {})",
+                    self.radius_min
+                ),
+            ));
+        }
+        if self.count == Some(0) {
+            return Err(ctx.invalid("grains.count", "0".into(), "must be ≥ 1".into()));
+        }
+        Ok(())
+    }
+}
+
+/// `[confinement]`: the confining stress and its compaction.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ConfinementSection {
+    /// Confining stress (Pa); 8e5.
+    #[serde(default = "d_stress")]
+    pub stress: f64,
+    /// Relative stress tolerance of the compaction; 0.02.
+    #[serde(default = "d_ctol")]
+    pub tolerance: f64,
+    /// Compaction step as a fraction of the Rayleigh step; 0.2.
+    #[serde(default = "d_dtf")]
+    pub dt_fraction: f64,
+    /// Limit on the steps of each compaction stage; 400 000.
+    #[serde(default = "d_cmax")]
+    pub max_steps: u64,
+}
+fn d_stress() -> f64 {
+    8e5
+}
+fn d_ctol() -> f64 {
+    0.02
+}
+fn d_dtf() -> f64 {
+    0.2
+}
+fn d_cmax() -> u64 {
+    400_000
+}
+impl Default for ConfinementSection {
+    fn default() -> Self {
+        Self {
+            stress: d_stress(),
+            tolerance: d_ctol(),
+            dt_fraction: d_dtf(),
+            max_steps: d_cmax(),
+        }
+    }
+}
+
+/// `[injection]`.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InjectionSection {
+    /// Injection rate Q (m³/s); the inlet velocity is Q / (width²).
+    pub rate: f64,
+}
+
+/// Where the fluid leaves (`outlet.fluid`).
+#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum FluidOutlet {
+    /// The whole outlet plane is at zero pressure (the paper).
+    #[default]
+    Face,
+    /// Only the hole (a perforation); the rest of the plane is a wall for the fluid.
+    Hole,
+}
+
+/// When the hole opens (`outlet.opens`).
+#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum HoleOpens {
+    /// From the start: grains arch over it as the sample is compacted.
+    #[default]
+    Compaction,
+    /// After bonding: the sample's stored stress is released over it at once.
+    Bonded,
+}
+
+/// `[outlet]`.
+#[derive(Clone, Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OutletSection {
+    /// `"face"` (default) or `"hole"`.
+    #[serde(default)]
+    pub fluid: FluidOutlet,
+    /// `"compaction"` (default) or `"bonded"`.
+    #[serde(default)]
+    pub opens: HoleOpens,
+}
+
+/// The upstream face of the sample during injection (`upstream.face`).
+#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum UpstreamFace {
+    /// A permeable wall fixed where the compaction left it.
+    #[default]
+    Fixed,
+    /// No wall: the face is free.
+    Free,
+    /// A permeable servo wall at `upstream.stress`.
+    Piston,
+}
+
+/// `[upstream]`.
+#[derive(Clone, Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct UpstreamSection {
+    /// `"fixed"` (default), `"free"` or `"piston"`.
+    #[serde(default)]
+    pub face: UpstreamFace,
+    /// Stress of the piston (Pa); `confinement.stress`.
+    pub stress: Option<f64>,
+}
+
+/// `[lattice]` of a sand-production case: τ follows from Δx and the injection rate.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SandLattice {
+    /// Lattice spacing Δx (m).
+    pub dx: f64,
+    /// τ; `tau_min` when absent: the shortest lattice step the collision tolerates, so
+    /// the lowest Mach numbers (Δt = (τ − ½) Δx² / (3ν)).
+    pub tau: Option<f64>,
+    /// Smallest τ accepted; 0.505.
+    #[serde(default = "d_tau_min")]
+    pub tau_min: f64,
+    /// `"trt"` (default) or `"bgk"`.
+    #[serde(default)]
+    pub collision: CollisionName,
+    /// TRT magic parameter Λ; 3/16.
+    #[serde(default = "d_magic")]
+    pub magic: f64,
+    /// Largest lattice Mach number of the pore fluid during the run; 0.3. The injected
+    /// flow's estimated peak must stay below a third of it: the rest is left to the
+    /// fluid near grains that burst through the hole.
+    #[serde(default = "d_max_mach")]
+    pub max_mach: f64,
+}
+fn d_tau_min() -> f64 {
+    0.505
+}
+fn d_magic() -> f64 {
+    3.0 / 16.0
+}
+fn d_max_mach() -> f64 {
+    0.3
+}
+
+/// `[run]` of a sand-production case.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SandRun {
+    /// Simulated injection time (s).
+    pub duration: f64,
+    /// Time between time-series rows (s); duration / 100.
+    pub output_interval: Option<f64>,
+    /// Steady when the produced rate stayed below this (kg/s) over `steady_window`;
+    /// 1e-3 × the sample's mass per second.
+    pub steady_rate: Option<f64>,
+    /// The window of the steady-state test (s); duration / 5.
+    pub steady_window: Option<f64>,
+    /// End the run when the steady state is reached; false.
+    #[serde(default)]
+    pub stop_at_steady: bool,
+    /// The permeability k₀ is the first measured at or after this time (s); by default
+    /// the first once the flow has developed (the outflow within 10% of the inflow).
+    pub permeability_after: Option<f64>,
+    /// Step cap (lattice steps); no cap.
+    pub max_steps: Option<u64>,
+}
+
+/// A sand-production case file.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SandProductionCase {
+    /// `"sand_production"`.
+    pub kind: String,
+    /// Sizes.
+    #[serde(default)]
+    pub domain: SandDomain,
+    /// The brine.
+    #[serde(default)]
+    pub fluid: BrineSection,
+    /// The sand.
+    #[serde(default)]
+    pub grains: GrainsSection,
+    /// The confining stress.
+    #[serde(default)]
+    pub confinement: ConfinementSection,
+    /// The cementation.
+    #[serde(default = "d_bonds")]
+    pub bonds: BondsSection,
+    /// The injection rate.
+    pub injection: InjectionSection,
+    /// The outlet.
+    #[serde(default)]
+    pub outlet: OutletSection,
+    /// The upstream face.
+    #[serde(default)]
+    pub upstream: UpstreamSection,
+    /// Resolution and collision.
+    pub lattice: SandLattice,
+    /// Coupling settings (`B = γ` by default here).
+    #[serde(default)]
+    pub coupling: CouplingSection,
+    /// Run control.
+    pub run: SandRun,
+}
+
+fn d_bonds() -> BondsSection {
+    BondsSection {
+        tensile_strength: 1e6,
+        shear_strength: None,
+        modulus: None,
+        stiffness_ratio: 2.5,
+        radius_multiplier: 1.0,
+        gap: None,
+    }
+}
+
+/// The default bond modulus E_b (Pa): a bond of two 1 mm grains is then 1.5–2.4× as
+/// stiff as the Hertz contact it replaces at 3–0.8 MPa (docs/sand_production.md).
+pub const DEFAULT_BOND_MODULUS: f64 = 1e9;
+
+/// Estimated porosity of the sample for the velocity estimates.
+const POROSITY_ESTIMATE: f64 = 0.4;
+/// Peak pore velocity over the mean pore velocity in a random packing.
+const PEAK_FACTOR: f64 = 3.0;
+/// Bonds per grain assumed for the bonds' stable-step estimate before bonding.
+const BONDS_PER_GRAIN: f64 = 8.0;
+/// Particle-steps per second assumed for the run-time estimate (2 threads).
+const NOMINAL_PARTICLE_STEPS: f64 = 5e6;
+/// Coupled lattice-node updates per second assumed for the run-time estimate.
+const NOMINAL_COUPLED_LUPS: f64 = 40e6;
+
+/// Everything a sand-production run needs, derived from the case.
+#[derive(Clone, Debug)]
+pub struct SandSetup {
+    /// Lattice size, inlet and outlet layers included.
+    pub dims: [usize; 3],
+    /// Fluid cells between the outlet plane (the grains' wall) and the zero-pressure
+    /// boundary.
+    pub buffer: usize,
+    /// Units.
+    pub units: Units,
+    /// τ.
+    pub tau: f64,
+    /// Inlet velocity (m/s), the superficial velocity Q / A.
+    pub inlet_velocity: f64,
+    /// Estimated peak pore velocity (m/s).
+    pub peak_velocity: f64,
+    /// Number of grains.
+    pub count: usize,
+    /// The loose box's length along x (m), from the outlet plane upstream.
+    pub loose_length: f64,
+    /// DEM sub-steps per lattice step (an estimate until the bonds are made; the run
+    /// takes more if the bonds need a smaller step).
+    pub substeps: u32,
+    /// Rayleigh step of the smallest grain (s).
+    pub rayleigh_dt: f64,
+    /// Stable step of the bonds, estimated (s).
+    pub bond_dt: f64,
+    /// Lattice steps of the run.
+    pub steps: u64,
+    /// Lattice steps between rows.
+    pub check_interval: u64,
+    /// Overlap over radius of a mean grain at the confining stress (Hertz).
+    pub overlap_ratio: f64,
+    /// Bond modulus (Pa).
+    pub bond_modulus: f64,
+}
+
+impl SandProductionCase {
+    fn bond_params(&self) -> BondParams {
+        let b = &self.bonds;
+        BondParams {
+            tensile_strength: b.tensile_strength,
+            shear_strength: b.shear_strength.unwrap_or(b.tensile_strength),
+            modulus: b.modulus.unwrap_or(DEFAULT_BOND_MODULUS),
+            stiffness_ratio: b.stiffness_ratio,
+            radius_multiplier: b.radius_multiplier,
+        }
+    }
+
+    fn mean_radius(&self) -> f64 {
+        (3.0 * self.grains.mean_volume() / (4.0 * PI)).cbrt()
+    }
+
+    /// The lattice section the solver is built from.
+    fn lattice_section(&self, tau: f64) -> LatticeSection {
+        LatticeSection {
+            dx: self.lattice.dx,
+            tau,
+            collision: self.lattice.collision,
+            magic: self.lattice.magic,
+            max_mach: self.lattice.max_mach,
+        }
+    }
+
+    fn validate(&self, ctx: &Context) -> Result<SandSetup, CaseError> {
+        let d = &self.domain;
+        let l = &self.lattice;
+        positive(ctx, "lattice.dx", l.dx, "m")?;
+        for (key, v) in [
+            ("domain.length", d.length),
+            ("domain.width", d.width),
+            ("domain.sample_length", d.sample_length),
+            ("domain.outlet_diameter", d.outlet_diameter),
+            ("fluid.density", self.fluid.density),
+            ("fluid.dynamic_viscosity", self.fluid.dynamic_viscosity),
+            ("injection.rate", self.injection.rate),
+            ("confinement.stress", self.confinement.stress),
+            ("run.duration", self.run.duration),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(ctx.invalid(key, v.to_string(), "must be positive (SI)".into()));
+            }
+        }
+        self.grains.validate(ctx)?;
+        self.coupling.validate(ctx)?;
+        let g = &self.grains;
+        if d.sample_length > d.length - 4.0 * l.dx {
+            return Err(ctx.invalid(
+                "domain.sample_length",
+                d.sample_length.to_string(),
+                format!(
+                    "the sample must fit in the domain with fluid upstream of it: at most domain.length − 4 Δx = {} m",
+                    d.length - 4.0 * l.dx
+                ),
+            ));
+        }
+        if d.sample_length < 4.0 * g.radius_max || d.width < 4.0 * g.radius_max {
+            return Err(ctx.invalid(
+                "domain.sample_length",
+                d.sample_length.to_string(),
+                format!(
+                    "the sample ({} × {} × {} m) must be at least 2 grain diameters (4 × grains.radius_max = {} m) on each side",
+                    d.sample_length,
+                    d.width,
+                    d.width,
+                    4.0 * g.radius_max
+                ),
+            ));
+        }
+        if d.outlet_diameter >= d.width {
+            return Err(ctx.invalid(
+                "domain.outlet_diameter",
+                d.outlet_diameter.to_string(),
+                format!(
+                    "the outlet must lie inside the outlet face: a diameter below domain.width = {} m",
+                    d.width
+                ),
+            ));
+        }
+        if d.outlet_diameter < 2.0 * l.dx {
+            return Err(ctx.invalid(
+                "domain.outlet_diameter",
+                d.outlet_diameter.to_string(),
+                format!(
+                    "spans {:.2} lattice spacings; at least 2 are needed (refine lattice.dx)",
+                    d.outlet_diameter / l.dx
+                ),
+            ));
+        }
+        let nx = cells(ctx, "domain.length", d.length, l.dx, 8)?;
+        let ny = cells(ctx, "domain.width", d.width, l.dx, 4)?;
+        let cpd = 2.0 * self.mean_radius() / l.dx;
+        if cpd < 3.0 {
+            return Err(ctx.invalid(
+                "lattice.dx",
+                l.dx.to_string(),
+                format!(
+                    "a mean grain spans {cpd:.2} lattice spacings; at least 3 are needed: lattice.dx ≤ {:.3e} m",
+                    2.0 * self.mean_radius() / 3.0
+                ),
+            ));
+        }
+        let b = &self.bonds;
+        if !(b.tensile_strength > 0.0) {
+            return Err(ctx.invalid(
+                "bonds.tensile_strength",
+                b.tensile_strength.to_string(),
+                "must be positive (Pa)".into(),
+            ));
+        }
+        if let Some(m) = b.modulus
+            && !(m > 0.0)
+        {
+            return Err(ctx.invalid(
+                "bonds.modulus",
+                m.to_string(),
+                "must be positive (Pa)".into(),
+            ));
+        }
+        if let Some(s) = self.upstream.stress
+            && !(s > 0.0)
+        {
+            return Err(ctx.invalid(
+                "upstream.stress",
+                s.to_string(),
+                "must be positive (Pa)".into(),
+            ));
+        }
+        let c = &self.confinement;
+        if !(c.tolerance > 0.0 && c.tolerance < 0.5) {
+            return Err(ctx.invalid(
+                "confinement.tolerance",
+                c.tolerance.to_string(),
+                "must be in (0, 0.5)".into(),
+            ));
+        }
+        if !(c.dt_fraction > 0.0 && c.dt_fraction <= 0.3) {
+            return Err(ctx.invalid(
+                "confinement.dt_fraction",
+                c.dt_fraction.to_string(),
+                "must be in (0, 0.3]: the step is this fraction of the Rayleigh step".into(),
+            ));
+        }
+        if !(l.max_mach > 0.0 && l.max_mach < 0.5) {
+            return Err(ctx.invalid(
+                "lattice.max_mach",
+                l.max_mach.to_string(),
+                "must be in (0, 0.5)".into(),
+            ));
+        }
+        if !(l.tau_min > 0.5) {
+            return Err(ctx.invalid(
+                "lattice.tau_min",
+                l.tau_min.to_string(),
+                "must exceed ½".into(),
+            ));
+        }
+
+        // Velocities and the lattice step.
+        let area = d.width * d.width;
+        let u_in = self.injection.rate / area;
+        let hole_area = PI * 0.25 * d.outlet_diameter * d.outlet_diameter;
+        let mut peak = PEAK_FACTOR * u_in / POROSITY_ESTIMATE;
+        if self.outlet.fluid == FluidOutlet::Hole {
+            peak = peak.max(2.0 * self.injection.rate / hole_area);
+        }
+        let nu = self.fluid.nu();
+        let tau = l.tau.unwrap_or(l.tau_min);
+        if !(tau > 0.5) || tau < l.tau_min {
+            return Err(ctx.invalid(
+                "lattice.tau",
+                tau.to_string(),
+                format!(
+                    "is below the stable floor lattice.tau_min = {}; leave lattice.tau out (it is then the floor)",
+                    l.tau_min
+                ),
+            ));
+        }
+        let units = Units::from_viscosity(l.dx, tau, nu, self.fluid.density);
+        let mach = units.velocity_to_lattice(peak) * 3f64.sqrt();
+        let flow_limit = l.max_mach / 3.0;
+        if mach > flow_limit {
+            // Mach ∝ u Δt / Δx = u (τ − ½) Δx / (3ν): a finer Δx or a lower Q.
+            let ratio = mach / flow_limit;
+            return Err(ctx.invalid(
+                "injection.rate",
+                self.injection.rate.to_string(),
+                format!(
+                    "the estimated peak pore velocity {peak:.3e} m/s is lattice Mach {mach:.3} at τ = {tau}, above lattice.max_mach / 3 = {flow_limit:.3} (the rest is left to the grains bursting through the hole); refine lattice.dx to ≤ {:.3e} m or lower injection.rate to ≤ {:.3e} m³/s (a τ below lattice.tau_min = {} would be unstable)",
+                    l.dx / ratio,
+                    self.injection.rate / ratio,
+                    l.tau_min
+                ),
+            ));
+        }
+
+        // Grains and the DEM step.
+        let mean_v = g.mean_volume();
+        let sample_volume = area * d.sample_length;
+        let count = g
+            .count
+            .unwrap_or_else(|| (g.solid_fraction * sample_volume / mean_v).round() as usize)
+            .max(1);
+        let loose_fill = 0.3;
+        let v_max = count as f64 * 4.0 / 3.0 * PI * g.radius_max.powi(3);
+        let loose_length = (v_max / (loose_fill * area)).max(d.sample_length);
+        let m = g.material();
+        let rayleigh_dt = dem::rayleigh_time_step(g.radius_min, &m);
+        let bp = self.bond_params();
+        let m_min = m.density * 4.0 / 3.0 * PI * g.radius_min.powi(3);
+        let k_max = bp.modulus * bp.area(g.radius_max, g.radius_max) / (2.0 * g.radius_max);
+        let bond_dt = 0.2 * (m_min / (BONDS_PER_GRAIN * k_max)).sqrt();
+        let dem_dt = (c.dt_fraction * rayleigh_dt).min(bond_dt);
+        let substeps = match self.coupling.substeps {
+            Some(n) => n,
+            None => CoupledSystem::substeps_for(units.dt, dem_dt, 1.0),
+        };
+        if units.dt / substeps as f64 > 0.25 * rayleigh_dt {
+            return Err(ctx.invalid(
+                "coupling.substeps",
+                substeps.to_string(),
+                format!(
+                    "gives a DEM step of {:.3e} s above 0.25 × the Rayleigh step {rayleigh_dt:.3e} s; use at least {} or leave it out",
+                    units.dt / substeps as f64,
+                    CoupledSystem::substeps_for(units.dt, rayleigh_dt, 0.25)
+                ),
+            ));
+        }
+        // Overlap at the confining stress: a contact carries ≈ σ (2r)² (Hertz, R* = r/2).
+        let r = self.mean_radius();
+        let e_star = m.young / (2.0 * (1.0 - m.poisson * m.poisson));
+        let force = c.stress * 4.0 * r * r;
+        let overlap = (3.0 * force / (4.0 * e_star * (0.5 * r).sqrt())).powf(2.0 / 3.0);
+        if overlap / r > 0.05 {
+            return Err(ctx.invalid(
+                "grains.young",
+                m.young.to_string(),
+                format!(
+                    "at confinement.stress = {} Pa the grains would overlap by {:.1}% of their radius (Hertz); raise grains.young to ≥ {:.2e} Pa for 5% (1e10 keeps it near 1–2% up to 3 MPa)",
+                    c.stress,
+                    100.0 * overlap / r,
+                    m.young * (overlap / r / 0.05).powf(1.5)
+                ),
+            ));
+        }
+        let run = &self.run;
+        for (key, v) in [
+            ("run.output_interval", run.output_interval),
+            ("run.steady_rate", run.steady_rate),
+            ("run.steady_window", run.steady_window),
+            ("run.permeability_after", run.permeability_after),
+        ] {
+            if let Some(v) = v
+                && !(v.is_finite() && v > 0.0)
+            {
+                return Err(ctx.invalid(key, v.to_string(), "must be positive (SI)".into()));
+            }
+        }
+        let mut steps = (run.duration / units.dt).ceil().max(1.0) as u64;
+        if let Some(cap) = run.max_steps {
+            steps = steps.min(cap);
+        }
+        let interval = run.output_interval.unwrap_or(run.duration / 100.0);
+        let check_interval = ((interval / units.dt).round() as u64).clamp(1, steps.max(1));
+        // Fluid cells past the outlet plane, so that a grain leaving through the hole
+        // (removed once its centre crosses) never covers the pressure boundary.
+        let buffer = (g.radius_max / l.dx).ceil() as usize + 2;
+        Ok(SandSetup {
+            dims: [nx + buffer + 2, ny, ny],
+            buffer,
+            units,
+            tau,
+            inlet_velocity: u_in,
+            peak_velocity: peak,
+            count,
+            loose_length,
+            substeps,
+            rayleigh_dt,
+            bond_dt,
+            steps,
+            check_interval,
+            overlap_ratio: overlap / r,
+            bond_modulus: bp.modulus,
+        })
+    }
+
+    fn derived_table(&self, s: &SandSetup) -> Derived {
+        let mut d = Derived::default();
+        let lattice = self.lattice_section(s.tau);
+        d.lattice_rows(&s.units, &lattice, self.fluid.nu(), s.dims);
+        let nu = self.fluid.nu();
+        let r = self.mean_radius();
+        d.push("grains", None, Some(s.count as f64));
+        d.push("mean grain diameter", Some((2.0 * r, "m")), None);
+        d.push(
+            "cells per mean diameter",
+            None,
+            Some(2.0 * r / self.lattice.dx),
+        );
+        d.push(
+            "inlet (superficial) velocity",
+            Some((s.inlet_velocity, "m/s")),
+            Some(s.units.velocity_to_lattice(s.inlet_velocity)),
+        );
+        d.push(
+            "estimated peak pore velocity",
+            Some((s.peak_velocity, "m/s")),
+            Some(s.units.velocity_to_lattice(s.peak_velocity)),
+        );
+        d.push(
+            "expected lattice Mach number",
+            None,
+            Some(s.units.velocity_to_lattice(s.peak_velocity) * 3f64.sqrt()),
+        );
+        let pore = s.inlet_velocity / POROSITY_ESTIMATE;
+        d.push(
+            "grain Reynolds number (pore velocity)",
+            None,
+            Some(pore * 2.0 * r / nu),
+        );
+        d.push(
+            "Rayleigh time step (smallest grain)",
+            Some((s.rayleigh_dt, "s")),
+            None,
+        );
+        d.push(
+            "bonds' stable step (estimate)",
+            Some((s.bond_dt, "s")),
+            None,
+        );
+        d.push(
+            "DEM sub-steps per lattice step",
+            None,
+            Some(s.substeps as f64),
+        );
+        d.push(
+            "DEM time step",
+            Some((s.units.dt / s.substeps as f64, "s")),
+            None,
+        );
+        let bp = self.bond_params();
+        let strength = bp.tensile_strength * bp.area(r, r);
+        // Kozeny–Carman drag per grain in the bulk: Δp/L · V / (1 − φ).
+        let phi = POROSITY_ESTIMATE;
+        let k = (2.0 * r).powi(2) * phi.powi(3) / (180.0 * (1.0 - phi).powi(2));
+        let grad_p = self.fluid.dynamic_viscosity * s.inlet_velocity / k;
+        let drag = grad_p * 4.0 / 3.0 * PI * r.powi(3) / (1.0 - phi);
+        d.push(
+            "bond strength σ_max π r_b² (mean grains)",
+            Some((strength, "N")),
+            None,
+        );
+        d.push(
+            "bulk drag per grain (Kozeny–Carman)",
+            Some((drag, "N")),
+            None,
+        );
+        d.push("drag / bond strength", None, Some(drag / strength));
+        d.push(
+            "confining stress / cementation strength",
+            None,
+            Some(self.confinement.stress / bp.tensile_strength),
+        );
+        d.push(
+            "overlap / radius at the confining stress",
+            None,
+            Some(s.overlap_ratio),
+        );
+        d.push("bond modulus", Some((s.bond_modulus, "Pa")), None);
+        d.push("lattice steps", None, Some(s.steps as f64));
+        let cells = (s.dims[0] * s.dims[1] * s.dims[2]) as f64;
+        let dem_steps = s.steps as f64 * s.substeps as f64;
+        let estimate = cells * s.steps as f64 / NOMINAL_COUPLED_LUPS
+            + dem_steps * s.count as f64 / NOMINAL_PARTICLE_STEPS;
+        d.push(
+            "estimated run time (2 threads, after preparation)",
+            Some((estimate, "s")),
+            None,
+        );
+        d
+    }
+}
+
+impl Kind for SandProductionCase {
+    const NAME: &'static str = "sand_production";
+    type Setup = SandSetup;
+
+    fn setup(&self, ctx: &Context) -> Result<SandSetup, CaseError> {
+        self.validate(ctx)
+    }
+
+    fn derived(&self, s: &SandSetup) -> Derived {
+        self.derived_table(s)
+    }
+
+    fn limit_steps(&mut self, s: &SandSetup, steps: u64) {
+        self.run.max_steps = Some(self.run.max_steps.map_or(steps, |m| m.min(steps)));
+        let _ = s;
+    }
+
+    fn build(&self, s: &SandSetup, env: &Build) -> Result<Box<dyn Model>, RunError> {
+        let prepared = self.prepare(s, env)?;
+        let mut dem = prepared.system;
+        let dx = self.lattice.dx;
+        let (len, w) = (self.domain.length, self.domain.width);
+        // The DEM step: the lattice step over sub-steps, no more than the bonds allow.
+        let bond_dt = dem.bond_time_step();
+        let limit = (self.confinement.dt_fraction * s.rayleigh_dt).min(bond_dt);
+        let substeps = match self.coupling.substeps {
+            Some(n) => n,
+            None => s
+                .substeps
+                .max(CoupledSystem::substeps_for(s.units.dt, limit, 1.0)),
+        };
+        let dem_dt = s.units.dt / substeps as f64;
+        dem.params.dt = dem_dt;
+        dem.params.gravity = Vec3::new(0.0, 0.0, -9.81);
+        dem.params.fluid_density = self.fluid.density;
+        dem.params.local_damping = 0.0;
+        dem.params.safety = dem.params.safety.max(0.25);
+        let rmin = self.grains.radius_min;
+        let servo = |stress: f64| Servo {
+            relaxation: 0.01,
+            ..Servo::new(stress, 0.002 * rmin / dem_dt)
+        };
+        for k in [LATERAL_Y, LATERAL_Z] {
+            dem.walls[k].servo = Some(servo(self.confinement.stress));
+        }
+        match self.upstream.face {
+            UpstreamFace::Fixed => {}
+            UpstreamFace::Piston => {
+                dem.walls[UPSTREAM].servo = Some(servo(
+                    self.upstream.stress.unwrap_or(self.confinement.stress),
+                ));
+            }
+            UpstreamFace::Free => {
+                dem.remove_wall(UPSTREAM);
+            }
+        }
+        let walls = WallIndex::of(self.upstream.face);
+        // The lattice: velocity inlet at x = 0, zero-pressure outlet at x = L.
+        let [nx, ny, nz] = s.dims;
+        let mut g = Geometry::new(nx, ny, nz);
+        let u_lat = s.units.velocity_to_lattice(s.inlet_velocity);
+        g.set_face(Face::XMin, |_, _| Node::Velocity([u_lat, 0.0, 0.0]));
+        let r_hole = 0.5 * self.domain.outlet_diameter;
+        let fluid_hole = self.outlet.fluid == FluidOutlet::Hole;
+        g.set_face(Face::XMax, |_, _| Node::Pressure(1.0));
+        if fluid_hole {
+            // The outlet plane is a wall for the fluid but for the hole: the layer of
+            // nodes just past x = L.
+            let xl = nx - 2 - s.buffer + 1;
+            for z in 0..nz {
+                for y in 0..ny {
+                    let (py, pz) = (
+                        (y as f64 + 0.5) * dx - 0.5 * w,
+                        (z as f64 + 0.5) * dx - 0.5 * w,
+                    );
+                    if py * py + pz * pz >= r_hole * r_hole {
+                        g.set(xl, y, z, Node::Wall);
+                    }
+                }
+            }
+        }
+        let solver = lattice_solver(g, &self.lattice_section(s.tau), 0.0, env.pool)?;
+        let coupler = Coupler::new(
+            s.dims,
+            s.units,
+            s.tau,
+            CouplerParams {
+                weighting: self.coupling.weighting_or(WeightingName::SolidFraction),
+                surface_point: self.coupling.surface_point(),
+                depth: self.coupling.depth,
+                periodic: [false, true, true],
+                origin: [-0.5 * dx, 0.5 * dx, 0.5 * dx],
+            },
+        );
+        if let Some(pool) = env.pool {
+            dem = dem.with_pool(pool.clone());
+        }
+        let mut sys = CoupledSystem::new(solver, dem, coupler, substeps)?;
+        if let Some(pool) = env.pool {
+            sys = sys.with_pool(pool.clone());
+        }
+        sys.max_displacement = self.coupling.max_displacement;
+        let mut model = SandModel {
+            case: self.clone(),
+            setup: s.clone(),
+            sys,
+            walls,
+            substeps,
+            initial_mass: 0.0,
+            prepared: prepared.summary,
+            track: Track::default(),
+            length: len,
+        };
+        model.set_areas();
+        model.initial_mass = model.sys.dem.particles.mass.iter().sum();
+        model.track.sample_mass = model.initial_mass;
+        Ok(Box::new(model))
+    }
+}
+
+/// Walls of the prepared box (the packing's numbering).
+const UPSTREAM: usize = 0;
+const OUTLET: usize = 1;
+const LATERAL_Y: usize = 3;
+const LATERAL_Z: usize = 5;
+
+/// Where the walls are after the upstream face was set up.
+#[derive(Clone, Copy, Debug)]
+struct WallIndex {
+    upstream: Option<usize>,
+    outlet: usize,
+    lateral: [usize; 2],
+    fixed_lateral: [usize; 2],
+}
+
+impl WallIndex {
+    fn of(face: UpstreamFace) -> Self {
+        if face == UpstreamFace::Free {
+            Self {
+                upstream: None,
+                outlet: OUTLET - 1,
+                lateral: [LATERAL_Y - 1, LATERAL_Z - 1],
+                fixed_lateral: [1, 3],
+            }
+        } else {
+            Self {
+                upstream: Some(UPSTREAM),
+                outlet: OUTLET,
+                lateral: [LATERAL_Y, LATERAL_Z],
+                fixed_lateral: [2, 4],
+            }
+        }
+    }
+}
+
+/// The sample as prepared, and what its preparation reports.
+struct Prepared {
+    system: DemSystem,
+    summary: Map<String, Value>,
+}
+
+impl SandProductionCase {
+    /// Generates the sample against the outlet plane, compacts it along x (the lateral
+    /// walls fixed at the domain's width, so that it fills the cross-section), then on
+    /// all three axes to the confining stress, and bonds it.
+    fn prepare(&self, s: &SandSetup, env: &Build) -> Result<Prepared, RunError> {
+        let (len, w) = (self.domain.length, self.domain.width);
+        let c = &self.confinement;
+        let hole_centre = Vec3::new(len, 0.5 * w, 0.5 * w);
+        let r_hole = 0.5 * self.domain.outlet_diameter;
+        let spec = dem::PackingSpec {
+            count: s.count,
+            radii: self.grains.radii(),
+            box_size: Vec3::new(s.loose_length, w, w),
+            origin: Vec3::new(len - s.loose_length, 0.0, 0.0),
+            hole: (self.outlet.opens == HoleOpens::Compaction).then_some((
+                OUTLET,
+                hole_centre,
+                r_hole,
+            )),
+            material: self.grains.material(),
+            seed: self.grains.seed,
+            stress: c.stress,
+            confinement: Confinement::Walls([true, false, false, false, false, false]),
+            stress_tolerance: c.tolerance,
+            volume_tolerance: 1e-5,
+            kinetic_tolerance: 1e-3,
+            dt_fraction: c.dt_fraction,
+            max_steps: c.max_steps,
+            bonds: None,
+        };
+        env.progress.set_length(3 * c.max_steps);
+        let mut interrupted = false;
+        let packing = dem::generate_packing_observed(&spec, env.pool.cloned(), |steps| {
+            env.progress.update(steps, "compacting along x".into());
+            interrupted = env.stop.load(Ordering::Relaxed);
+            !interrupted
+        })?;
+        let axial_steps = packing.steps;
+        let axial_settled = packing.settled;
+        let mut sys = packing.system;
+        // Stage 2: the three axes to the confining stress; stage 3, after bonding: the
+        // same again, so that the bonds take over the contacts' load (a bond replaces
+        // the pair's Hertz contact, unloaded at bonding) before the fluid comes on.
+        let stage = Compaction {
+            servo: [true, false, false, true, false, true],
+            ..Compaction::of(&spec)
+        };
+        let gap = self.bonds.gap.unwrap_or(1e-3 * self.grains.radius_min);
+        let mut stages = [(0u64, false); 2];
+        let mut bonds = 0;
+        for (k, label) in [
+            "compacting to the confining stress",
+            "settling the bonded sample",
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            if k == 1 {
+                bonds = sys.bond_touching(&self.bond_params(), gap);
+            }
+            if interrupted {
+                continue;
+            }
+            sys.params.local_damping = 0.3;
+            let base = (k as u64 + 1) * c.max_steps;
+            stages[k] = dem::compact(&mut sys, &stage, &mut |steps| {
+                env.progress.update(base + steps, label.into());
+                interrupted = env.stop.load(Ordering::Relaxed);
+                !interrupted
+            });
+            sys.params.local_damping = 0.0;
+        }
+        let settled = stages[1].1;
+        dem::update_areas(&mut sys);
+        let lost = sys.removed.len();
+        sys.removed.clear();
+        let preparation_breaks = sys.breaks.len();
+        sys.breaks.clear();
+        if self.outlet.opens == HoleOpens::Bonded {
+            sys.walls[OUTLET].hole = Some((hole_centre, r_hole));
+            dem::update_areas(&mut sys);
+        }
+        let mut m = Map::new();
+        m.insert("preparation_axial_steps".into(), json!(axial_steps));
+        m.insert("preparation_axial_settled".into(), json!(axial_settled));
+        m.insert("preparation_steps".into(), json!(stages[0].0));
+        m.insert("preparation_settled".into(), json!(stages[0].1));
+        m.insert("preparation_bonded_steps".into(), json!(stages[1].0));
+        m.insert("preparation_bonded_settled".into(), json!(settled));
+        m.insert("preparation_broken_bonds".into(), json!(preparation_breaks));
+        m.insert("preparation_interrupted".into(), json!(interrupted));
+        m.insert("preparation_lost_grains".into(), json!(lost));
+        m.insert("bond_count".into(), json!(bonds));
+        m.insert(
+            "preparation_wall_stress_pa".into(),
+            json!(sys.walls.iter().map(|w| w.stress()).collect::<Vec<_>>()),
+        );
+        m.insert(
+            "sample_length_m".into(),
+            json!(len - sys.walls[UPSTREAM].point.x),
+        );
+        if !settled {
+            eprintln!(
+                "warning: the sample did not settle at confinement.stress within confinement.max_steps = {} (stress within {}); the run goes on from it as it is",
+                c.max_steps, c.tolerance
+            );
+        }
+        Ok(Prepared {
+            system: sys,
+            summary: m,
+        })
+    }
+}
+
+/// What a run accumulates between rows.
+#[derive(Clone, Debug, Default)]
+struct Track {
+    /// Produced mass at the earlier rows, `(time, mass)`, for the rate and the window.
+    history: Vec<(f64, f64)>,
+    /// Produced rate of the last row (kg/s).
+    rate: f64,
+    /// Steady-state time (s).
+    steady_at: Option<f64>,
+    /// Permeability k₀ (m²) and the last k.
+    k0: Option<f64>,
+    k: f64,
+    porosity0: Option<f64>,
+    porosity: f64,
+    /// Mass of the grains at the start (kg).
+    sample_mass: f64,
+}
+
+/// A sand-production run.
+struct SandModel {
+    case: SandProductionCase,
+    setup: SandSetup,
+    sys: CoupledSystem,
+    walls: WallIndex,
+    substeps: u32,
+    initial_mass: f64,
+    prepared: Map<String, Value>,
+    track: Track,
+    length: f64,
+}
+
+impl SandModel {
+    /// x of the sample's upstream face: the wall's, or the rearmost grain's back.
+    fn upstream_x(&self) -> f64 {
+        match self.walls.upstream {
+            Some(k) => self.sys.dem.walls[k].point.x,
+            None => {
+                let p = &self.sys.dem.particles;
+                (0..p.len())
+                    .map(|i| p.position[i].x - p.radius[i])
+                    .fold(self.length, f64::min)
+            }
+        }
+    }
+
+    /// Wall areas: the lateral walls span the sample's length.
+    fn set_areas(&mut self) {
+        let w = self.case.domain.width;
+        let ls = (self.length - self.upstream_x()).max(0.0);
+        let hole = PI * 0.25 * self.case.domain.outlet_diameter.powi(2);
+        let walls = &mut self.sys.dem.walls;
+        for k in self
+            .walls
+            .lateral
+            .into_iter()
+            .chain(self.walls.fixed_lateral)
+        {
+            walls[k].area = ls * w;
+        }
+        walls[self.walls.outlet].area = w * w - hole;
+        if let Some(k) = self.walls.upstream {
+            walls[k].area = w * w;
+        }
+    }
+
+    fn produced(&self) -> (f64, usize) {
+        let r = &self.sys.dem.removed;
+        (r.iter().map(|x| x.mass).sum(), r.len())
+    }
+
+    /// Plane-averaged pressure (Pa, gauge) of lattice plane `x`.
+    fn plane_pressure(&self, x: usize) -> f64 {
+        let solver = &self.sys.lbm;
+        let [nx, ny, nz] = solver.geometry().dims();
+        let (mut sum, mut n) = (0.0, 0usize);
+        for z in 0..nz {
+            for y in 0..ny {
+                let i = x + nx * (y + ny * z);
+                if solver.geometry().is_fluid(i) {
+                    sum += solver.moments(i).0;
+                    n += 1;
+                }
+            }
+        }
+        if n == 0 {
+            return 0.0;
+        }
+        let u = &self.setup.units;
+        (sum / n as f64 - 1.0) / 3.0 * u.rho * (u.dx / u.dt).powi(2)
+    }
+
+    /// Mass flux (kg/s) through lattice plane `x`.
+    fn plane_flux(&self, x: usize) -> f64 {
+        let solver = &self.sys.lbm;
+        let [nx, ny, nz] = solver.geometry().dims();
+        let mut j = 0.0;
+        for z in 0..nz {
+            for y in 0..ny {
+                let i = x + nx * (y + ny * z);
+                let (rho, u) = solver.moments(i);
+                j += rho * u[0];
+            }
+        }
+        let un = &self.setup.units;
+        j * un.rho * un.dx * un.dx * un.dx / un.dt
+    }
+
+    /// The largest lattice Mach number of the pore fluid: the nodes less than half
+    /// covered by grains. A covered node moves with its grain, whose speed the coupling
+    /// bounds by `coupling.max_displacement` instead.
+    fn pore_mach(&self) -> f64 {
+        let gamma = self.sys.coupler.solid_fraction_field();
+        let solver = &self.sys.lbm;
+        let g = solver.geometry();
+        let mut max = 0.0f64;
+        for (i, &c) in gamma.iter().enumerate() {
+            if c < 0.5 && g.is_fluid(i) {
+                let (_, u) = solver.moments(i);
+                let v = u[0] * u[0] + u[1] * u[1] + u[2] * u[2];
+                max = max.max(v);
+            }
+        }
+        (3.0 * max).sqrt()
+    }
+
+    /// Porosity of the sample region (upstream face to outlet plane).
+    fn porosity(&self, x_up: f64) -> f64 {
+        let w = self.case.domain.width;
+        let v = w * w * (self.length - x_up);
+        let p = &self.sys.dem.particles;
+        let solid: f64 = (0..p.len())
+            .filter(|&i| p.position[i].x >= x_up)
+            .map(|i| 4.0 / 3.0 * PI * p.radius[i].powi(3))
+            .sum();
+        1.0 - solid / v
+    }
+
+    /// Pressure drop (Pa) over the sample, between the node plane two cells upstream of
+    /// its face and the first one past the outlet plane, and the Darcy permeability (m²)
+    /// it gives, `k = μ u_s L / Δp` (u_s = Q / A).
+    fn darcy(&self, x_up: f64) -> (f64, f64) {
+        let dx = self.setup.units.dx;
+        let plane = (((x_up / dx) + 0.5).floor() as i64 - 2).max(1) as usize;
+        // The first node layer past the outlet plane x = L.
+        let down = self.setup.dims[0] - 1 - self.setup.buffer;
+        let dp = self.plane_pressure(plane) - self.plane_pressure(down);
+        let ls = (down - plane) as f64 * dx;
+        let mu = self.case.fluid.dynamic_viscosity;
+        let k = if dp > 0.0 {
+            mu * self.setup.inlet_velocity * ls / dp
+        } else {
+            f64::NAN
+        };
+        (dp, k)
+    }
+}
+
+impl Model for SandModel {
+    fn engine(&self) -> &dyn Engine {
+        &self.sys
+    }
+    fn engine_mut(&mut self) -> &mut dyn Engine {
+        &mut self.sys
+    }
+    fn units(&self) -> Option<&Units> {
+        Some(&self.setup.units)
+    }
+    /// The driver checks for a non-finite state; the Mach guard is the kind's own, on the
+    /// pore fluid only ([`SandModel::pore_mach`]).
+    fn guards(&self) -> Guards {
+        Guards {
+            max_mach: f64::INFINITY,
+            unstable_fix: "lower injection.rate or refine lattice.dx (both raise τ)".into(),
+            mach_fix: "lower injection.rate or lattice.max_mach's margin (leave lattice.tau out to derive it)".into(),
+            particle_fix: "raise coupling.substeps or lower confinement.dt_fraction".into(),
+        }
+    }
+    fn schedule(&self) -> Schedule {
+        let run = &self.case.run;
+        let dt = self.setup.units.dt;
+        let mut steps = (run.duration / dt).ceil().max(1.0) as u64;
+        if let Some(cap) = run.max_steps {
+            steps = steps.min(cap);
+        }
+        let interval = run.output_interval.unwrap_or(run.duration / 100.0);
+        Schedule {
+            max_steps: steps,
+            check_interval: ((interval / dt).round() as u64).clamp(1, steps.max(1)),
+            tolerance: None,
+            per_step: false,
+            record_initial: true,
+            snapshots: true,
+        }
+    }
+    fn observe(&mut self, sums: Option<&lbm::FluidSums>, _: u64) -> Result<Observation, RunError> {
+        self.set_areas();
+        let t = self.time();
+        let (mass, count) = self.produced();
+        let x_up = self.upstream_x();
+        let porosity = self.porosity(x_up);
+        let (dp, k) = self.darcy(x_up);
+        let flux_out = self.plane_flux(self.setup.dims[0] - 2);
+        let mach = self.pore_mach();
+        if mach > self.case.lattice.max_mach {
+            return Err(RunError::Unstable {
+                step: self.sys.lbm.time_step(),
+                what: format!(
+                    "the pore fluid's lattice Mach number {mach:.3} exceeded lattice.max_mach = {}",
+                    self.case.lattice.max_mach
+                ),
+                place: "the fastest pore node".into(),
+                hint: "lower injection.rate (or give a smaller lattice.tau)".into(),
+            });
+        }
+        let run = &self.case.run;
+        let tr = &mut self.track;
+        tr.rate = match tr.history.last() {
+            Some(&(t0, m0)) if t > t0 => (mass - m0) / (t - t0),
+            _ => 0.0,
+        };
+        tr.history.push((t, mass));
+        tr.porosity = porosity;
+        tr.porosity0.get_or_insert(porosity);
+        tr.k = k;
+        // k₀: the first k once the flow has developed (the outflow within 10% of the
+        // inflow), or from `run.permeability_after` on.
+        let inflow = self.case.injection.rate * self.case.fluid.density;
+        let developed = match run.permeability_after {
+            Some(after) => t >= after,
+            None => (flux_out - inflow).abs() <= 0.1 * inflow,
+        };
+        if tr.k0.is_none() && developed && k.is_finite() {
+            tr.k0 = Some(k);
+        }
+        // Steady: over the last window, the produced rate stayed below the threshold.
+        let window = run.steady_window.unwrap_or(0.2 * run.duration);
+        let threshold = run.steady_rate.unwrap_or(1e-3 * tr.sample_mass);
+        if tr.steady_at.is_none() && t >= window {
+            let start = tr.history.iter().rev().find(|(ti, _)| *ti <= t - window);
+            if let Some(&(t0, m0)) = start
+                && (mass - m0) / (t - t0) < threshold
+            {
+                tr.steady_at = Some(t);
+            }
+        }
+        let dem = &self.sys.dem;
+        let intact = dem.bonds.iter().filter(|b| b.intact).count();
+        let shear = dem
+            .breaks
+            .iter()
+            .filter(|b| b.mode == dem::BreakMode::Shear)
+            .count();
+        let tension = dem.breaks.len() - shear;
+        let wl = &dem.walls;
+        let [ly, lz] = self.walls.lateral;
+        let sums = sums.cloned().unwrap_or_default();
+        let n = sums.nodes.max(1) as f64;
+        let mean_u = self.setup.units.velocity_to_si(sums.velocity[0] / n);
+        let k_ratio = match tr.k0 {
+            Some(k0) if k.is_finite() => k / k0,
+            _ => f64::NAN,
+        };
+        let row = vec![
+            ("produced_mass_kg", mass),
+            ("produced_count", count as f64),
+            ("produced_rate_kg_s", tr.rate),
+            ("porosity", porosity),
+            ("intact_bonds", intact as f64),
+            ("broken_bonds_tension", tension as f64),
+            ("broken_bonds_shear", shear as f64),
+            ("mean_fluid_velocity_m_s", mean_u),
+            ("outlet_mass_flux_kg_s", flux_out),
+            ("pressure_drop_pa", dp),
+            ("permeability_m2", if k.is_finite() { k } else { 0.0 }),
+            (
+                "permeability_ratio",
+                if k_ratio.is_finite() { k_ratio } else { 0.0 },
+            ),
+            ("wall_stress_y_pa", wl[ly].stress()),
+            ("wall_stress_z_pa", wl[lz].stress()),
+            ("wall_position_y_m", wl[ly].point.y),
+            ("wall_position_z_m", wl[lz].point.z),
+            ("upstream_face_x_m", x_up),
+            ("outlet_wall_stress_pa", wl[self.walls.outlet].stress()),
+            ("kinetic_energy_j", dem.particles.kinetic_energy()),
+            (
+                "max_particle_speed_m_s",
+                dem.particles
+                    .velocity
+                    .iter()
+                    .map(|v| v.norm())
+                    .fold(0.0, f64::max),
+            ),
+            ("max_mach", mach),
+        ];
+        let done = run.stop_at_steady && tr.steady_at.is_some();
+        Ok(Observation {
+            row,
+            monitor: None,
+            message: format!(
+                "t = {:.4} s, produced {:.3e} kg ({count} grains), {} bonds broken",
+                t,
+                mass,
+                tension + shear
+            ),
+            done,
+        })
+    }
+
+    /// The logs of produced grains and broken bonds, rewritten at every row.
+    fn snapshot(&self, results: &ResultsFile) -> Result<(), RunError> {
+        write_dem_records(results, &self.sys.dem)
+    }
+
+    fn finish(
+        &mut self,
+        results: &ResultsFile,
+        _: &OutputDir,
+        _: &RunStats,
+    ) -> Result<Map<String, Value>, RunError> {
+        let (s, sys, tr) = (&self.setup, &self.sys, &self.track);
+        write_fluid(results, &sys.lbm, &s.units)?;
+        results.write_field(
+            "fluid",
+            "solid_fraction",
+            s.dims,
+            &sys.coupler.solid_fraction_field(),
+        )?;
+        write_dem_state(results, "", &sys.dem)?;
+        write_dem_records(results, &sys.dem)?;
+        let (mass, count) = self.produced();
+        let remaining: f64 = sys.dem.particles.mass.iter().sum();
+        let shear = sys
+            .dem
+            .breaks
+            .iter()
+            .filter(|b| b.mode == dem::BreakMode::Shear)
+            .count();
+        let mut m = self.prepared.clone();
+        m.insert("produced_mass_kg".into(), json!(mass));
+        m.insert("produced_count".into(), json!(count));
+        m.insert("initial_particle_mass_kg".into(), json!(self.initial_mass));
+        m.insert("remaining_particle_mass_kg".into(), json!(remaining));
+        m.insert("particle_count".into(), json!(sys.dem.particles.len()));
+        m.insert("steady_state".into(), json!(tr.steady_at.is_some()));
+        m.insert("steady_state_time_s".into(), json!(tr.steady_at));
+        m.insert("initial_porosity".into(), json!(tr.porosity0));
+        m.insert("final_porosity".into(), json!(tr.porosity));
+        m.insert("broken_bonds".into(), json!(sys.dem.breaks.len()));
+        m.insert(
+            "broken_bonds_tension".into(),
+            json!(sys.dem.breaks.len() - shear),
+        );
+        m.insert("broken_bonds_shear".into(), json!(shear));
+        m.insert(
+            "intact_bonds".into(),
+            json!(sys.dem.bonds.iter().filter(|b| b.intact).count()),
+        );
+        m.insert("initial_permeability_m2".into(), json!(tr.k0));
+        m.insert(
+            "final_permeability_m2".into(),
+            json!(tr.k.is_finite().then_some(tr.k)),
+        );
+        m.insert(
+            "permeability_ratio".into(),
+            json!(tr.k0.filter(|_| tr.k.is_finite()).map(|k0| tr.k / k0)),
+        );
+        m.insert("tau".into(), json!(s.tau));
+        m.insert("substeps".into(), json!(self.substeps));
+        m.insert("dem_dt_s".into(), json!(sys.dem.params.dt));
+        m.insert(
+            "injection_rate_m3_s".into(),
+            json!(self.case.injection.rate),
+        );
+        m.insert(
+            "confining_stress_pa".into(),
+            json!(self.case.confinement.stress),
+        );
+        m.insert(
+            "tensile_strength_pa".into(),
+            json!(self.case.bonds.tensile_strength),
+        );
+        m.insert(
+            "cells_per_diameter".into(),
+            json!(2.0 * self.case.mean_radius() / self.case.lattice.dx),
+        );
+        Ok(m)
+    }
+}

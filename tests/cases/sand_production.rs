@@ -1,0 +1,168 @@
+//! The sand-production kind on a tiny sample: mass bookkeeping, grains leave only
+//! through the hole, bonds break only at their strength, and bad cases are refused
+//! naming the key and the fix.
+
+use std::collections::HashMap;
+
+use lbdem::{Case, RunOptions};
+
+/// ~120 grains of 1 mm in a 5 × 5 × 4 mm sample with a 3 mm hole, 4 cells per
+/// diameter.
+const TINY: &str = r#"kind = "sand_production"
+
+[domain]
+length = 0.008
+width = 0.005
+sample_length = 0.004
+outlet_diameter = 0.003
+
+[confinement]
+stress = 8e5
+
+[bonds]
+tensile_strength = 5e5
+
+[injection]
+rate = 1.25e-7
+
+[lattice]
+dx = 2.5e-4
+
+[run]
+duration = 0.004
+output_interval = 0.0004
+"#;
+
+fn with(extra: &str, replace: &[(&str, &str)]) -> String {
+    let mut s = TINY.to_string();
+    for (a, b) in replace {
+        assert!(s.contains(a), "{a}");
+        s = s.replace(a, b);
+    }
+    s.push_str(extra);
+    s
+}
+
+fn error_of(text: &str) -> String {
+    Case::parse(text, None)
+        .err()
+        .map(|e| e.to_string())
+        .unwrap_or_else(|| panic!("accepted:\n{text}"))
+}
+
+#[test]
+fn a_tiny_run_keeps_its_mass_and_loses_grains_only_through_the_hole() {
+    let _io = crate::io_lock();
+    let case = Case::parse(TINY, None).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let opts = RunOptions {
+        threads: Some(2),
+        progress: false,
+        ..RunOptions::new(&out)
+    };
+    let s = lbdem::run(&case, &opts).unwrap().summary;
+    eprintln!("{s:#?}");
+    let f = |k: &str| s[k].as_f64().unwrap_or_else(|| panic!("{k}: {:?}", s[k]));
+    let (initial, remaining, produced) = (
+        f("initial_particle_mass_kg"),
+        f("remaining_particle_mass_kg"),
+        f("produced_mass_kg"),
+    );
+    assert!(f("produced_count") >= 1.0, "no sand produced");
+    assert!(f("broken_bonds") >= 1.0, "no bond broke");
+    assert!(
+        (initial - remaining - produced).abs() <= 1e-12 * initial,
+        "{initial} ≠ {remaining} + {produced}"
+    );
+
+    let h5 = hdf5::File::open(out.join("results.h5")).unwrap();
+    let read = |p: &str| h5.dataset(p).unwrap().read_raw::<f64>().unwrap();
+    let ids = |p: &str| h5.dataset(p).unwrap().read_raw::<u64>().unwrap();
+    // Every grain is either still there or produced, never both.
+    let left = ids("particles/id");
+    let gone = ids("removed/id");
+    assert_eq!(
+        left.len() + gone.len(),
+        f("particle_count") as usize + f("produced_count") as usize
+    );
+    assert!(gone.iter().all(|id| !left.contains(id)));
+    let masses = read("removed/mass_kg");
+    assert_eq!(masses.iter().sum::<f64>(), produced);
+    // … and produced grains crossed the outlet plane inside the hole.
+    let pos = read("removed/position");
+    for p in pos.chunks(3) {
+        assert!(p[0] >= 0.008 - 1e-12, "left at x = {}", p[0]);
+        let r = ((p[1] - 0.0025).powi(2) + (p[2] - 0.0025).powi(2)).sqrt();
+        assert!(r < 0.0015, "left {r} m from the hole's centre");
+    }
+    // A bond broke only when its force reached its strength.
+    let (bi, bj) = (ids("bonds/i"), ids("bonds/j"));
+    let (tmax, smax) = (read("bonds/max_tension"), read("bonds/max_shear"));
+    let strength: HashMap<(u64, u64), (f64, f64)> = (0..bi.len())
+        .map(|k| ((bi[k], bj[k]), (tmax[k], smax[k])))
+        .collect();
+    let (ki, kj) = (ids("breaks/i"), ids("breaks/j"));
+    let (fnorm, fshear) = (read("breaks/normal_force"), read("breaks/shear_force"));
+    let shear = h5
+        .dataset("breaks/shear")
+        .unwrap()
+        .read_raw::<u8>()
+        .unwrap();
+    for k in 0..ki.len() {
+        let (t, sh) = strength[&(ki[k], kj[k])];
+        if shear[k] == 1 {
+            assert!(fshear[k] >= sh, "shear break at {} < {sh}", fshear[k]);
+        } else {
+            assert!(fnorm[k] >= t, "tensile break at {} < {t}", fnorm[k]);
+        }
+    }
+    // The time series was written as the run went, one row per output interval.
+    let t = read("timeseries/time_s");
+    assert!(t.len() >= 10, "{} rows", t.len());
+    let m = read("timeseries/produced_mass_kg");
+    assert!(m.windows(2).all(|w| w[1] >= w[0]));
+    assert_eq!(*m.last().unwrap(), produced);
+}
+
+#[test]
+fn bad_sand_cases_are_refused_naming_the_key_and_the_fix() {
+    // The sample does not fit in the domain.
+    let e = error_of(&with(
+        "",
+        &[("sample_length = 0.004", "sample_length = 0.0079")],
+    ));
+    assert!(
+        e.contains("domain.sample_length") && e.contains("at most"),
+        "{e}"
+    );
+    // The outlet is as wide as the face.
+    let e = error_of(&with(
+        "",
+        &[("outlet_diameter = 0.003", "outlet_diameter = 0.005")],
+    ));
+    assert!(
+        e.contains("domain.outlet_diameter") && e.contains("inside"),
+        "{e}"
+    );
+    // τ below the floor.
+    let e = error_of(&with("", &[("dx = 2.5e-4", "dx = 2.5e-4\ntau = 0.501")]));
+    assert!(e.contains("lattice.tau") && e.contains("tau_min"), "{e}");
+    // A rate the lattice cannot carry: the fix names a finer dx or a lower rate.
+    let e = error_of(&with("", &[("rate = 1.25e-7", "rate = 2e-5")]));
+    assert!(
+        e.contains("injection.rate")
+            && e.contains("refine lattice.dx")
+            && e.contains("lower injection.rate"),
+        "{e}"
+    );
+    // A DEM step above the stable limit.
+    let e = error_of(&with("\n[coupling]\nsubsteps = 2\n", &[]));
+    assert!(
+        e.contains("coupling.substeps") && e.contains("Rayleigh"),
+        "{e}"
+    );
+    // Grains too soft for the confining stress.
+    let e = error_of(&with("\n[grains]\nyoung = 1e8\n", &[]));
+    assert!(e.contains("grains.young") && e.contains("overlap"), "{e}");
+}
