@@ -67,6 +67,11 @@ pub trait Engine: Send + Sync {
     fn solid_fraction_field(&self) -> Option<Vec<f64>> {
         None
     }
+    /// The coupled system, for the kinds of particles in fluid (benches and tools that
+    /// time its parts).
+    fn coupled_mut(&mut self) -> Option<&mut CoupledSystem> {
+        None
+    }
     /// The state a checkpoint holds.
     fn export_state(&self) -> State;
     /// Restores an exported state into an engine built from the same case.
@@ -148,6 +153,9 @@ impl Engine for CoupledSystem {
     }
     fn solid_fraction_field(&self) -> Option<Vec<f64>> {
         Some(self.coupler.solid_fraction_field())
+    }
+    fn coupled_mut(&mut self) -> Option<&mut CoupledSystem> {
+        Some(self)
     }
     fn export_state(&self) -> State {
         State::Coupled(Box::new(CoupledSystem::export_state(self)))

@@ -132,6 +132,13 @@ impl Simulation {
         self.model.engine().dem()
     }
 
+    /// The coupled system of the kinds of particles in fluid (`settling_sphere`,
+    /// `sand_production`), to time or inspect its parts; stepping it directly bypasses
+    /// the guards.
+    pub fn coupled_mut(&mut self) -> Option<&mut coupling::CoupledSystem> {
+        self.model.engine_mut().coupled_mut()
+    }
+
     /// The particles (the held sphere of `fixed_sphere_drag`), for kinds that have them.
     pub fn particles(&self) -> Option<&Particles> {
         self.model.engine().particles()

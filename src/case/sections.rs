@@ -224,8 +224,7 @@ impl SampleSection {
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CouplingSection {
-    /// `"noble_torczynski"` (Eq. 22) or `"solid_fraction"` (`B = γ`); the kind's
-    /// default when absent (Eq. 22 but for `sand_production`).
+    /// `"noble_torczynski"` (Eq. 22, the default) or `"solid_fraction"` (`B = γ`).
     pub weighting: Option<WeightingName>,
     /// `"node"` (default) or `"centroid"`: the point of a covered cell whose rigid-body
     /// velocity it is given (and the arm of its torque).

@@ -350,7 +350,8 @@ impl Model for PackingModel {
     }
 }
 
-fn write_spheres_csv(path: &std::path::Path, sys: &DemSystem) -> Result<(), RunError> {
+/// The spheres as `x,y,z,r` (m), the `permeability` kind's structure file.
+pub(crate) fn write_spheres_csv(path: &std::path::Path, sys: &DemSystem) -> Result<(), RunError> {
     let mut s = String::from("x,y,z,r\n");
     let p = &sys.particles;
     for i in 0..p.len() {

@@ -17,11 +17,11 @@ use lbm::{Face, Geometry, Node};
 use serde::Deserialize;
 use serde_json::{Map, Value, json};
 
-use super::packing::BondsSection;
+use super::packing::{BondsSection, write_spheres_csv};
 use super::{Build, Guards, Kind, Model, Observation, Schedule};
 use crate::case::{
-    CollisionName, Context, CouplingSection, Derived, DistributionName, LatticeSection,
-    WeightingName, cells, positive,
+    CollisionName, Context, CouplingSection, Derived, DistributionName, LatticeSection, cells,
+    positive,
 };
 use crate::driver::{RunStats, lattice_solver, write_fluid};
 use crate::engine::Engine;
@@ -46,6 +46,23 @@ pub struct SandDomain {
     /// 0.004.
     #[serde(default = "d_outlet")]
     pub outlet_diameter: f64,
+    /// What the fluid meets at the lateral faces y = 0, W and z = 0, W: `"wall"`
+    /// (default: a no-slip wall where the grains' lateral walls start, as a sleeve) or
+    /// `"periodic"` (the paper's; the two faces' near-wall layers of grains then join
+    /// into a free channel one grain wide).
+    #[serde(default)]
+    pub lateral_fluid: LateralFluid,
+}
+
+/// The fluid's lateral boundary (`domain.lateral_fluid`).
+#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum LateralFluid {
+    /// No-slip walls at y = 0, W and z = 0, W.
+    #[default]
+    Wall,
+    /// Periodic in y and z.
+    Periodic,
 }
 fn d_length() -> f64 {
     0.06
@@ -66,6 +83,7 @@ impl Default for SandDomain {
             width: d_width(),
             sample_length: d_sample_length(),
             outlet_diameter: d_outlet(),
+            lateral_fluid: LateralFluid::Wall,
         }
     }
 }
@@ -470,6 +488,10 @@ pub struct SandRun {
     pub permeability_after: Option<f64>,
     /// Step cap (lattice steps); no cap.
     pub max_steps: Option<u64>,
+    /// Hold every grain where the preparation left it, the walls fixed, one DEM step per
+    /// lattice step (the flow through the frozen sample: its permeability); false.
+    #[serde(default)]
+    pub hold_grains: bool,
 }
 
 /// A sand-production case file.
@@ -503,7 +525,7 @@ pub struct SandProductionCase {
     pub upstream: UpstreamSection,
     /// Resolution and collision.
     pub lattice: SandLattice,
-    /// Coupling settings (`B = γ` by default here).
+    /// Coupling settings (Eq. 22 by default: docs/sand_production.md).
     #[serde(default)]
     pub coupling: CouplingSection,
     /// Run control.
@@ -842,9 +864,10 @@ impl SandProductionCase {
         let check_interval = ((interval / units.dt).round() as u64).clamp(1, steps.max(1));
         // Fluid cells past the outlet plane, so that a grain leaving through the hole
         // (removed once its centre crosses) never covers the pressure boundary.
-        let buffer = (g.radius_max / l.dx).ceil() as usize + 2;
+        let buffer = (4.0 * g.radius_max / l.dx).ceil() as usize + 2;
+        let side = usize::from(d.lateral_fluid == LateralFluid::Wall);
         Ok(SandSetup {
-            dims: [nx + buffer + 2, ny, ny],
+            dims: [nx + buffer + 2, ny + 2 * side, ny + 2 * side],
             buffer,
             units,
             tau,
@@ -984,7 +1007,10 @@ impl Kind for SandProductionCase {
         // The DEM step: the lattice step over sub-steps, no more than the bonds allow.
         let bond_dt = dem.bond_time_step();
         let limit = (self.confinement.dt_fraction * s.rayleigh_dt).min(bond_dt);
+        // Held grains do not move: one DEM step per lattice step, the walls fixed.
+        let held = self.run.hold_grains;
         let substeps = match self.coupling.substeps {
+            _ if held => 1,
             Some(n) => n,
             None => s
                 .substeps
@@ -1002,10 +1028,11 @@ impl Kind for SandProductionCase {
             ..Servo::new(stress, 0.002 * rmin / dem_dt)
         };
         for k in [LATERAL_Y, LATERAL_Z] {
-            dem.walls[k].servo = Some(servo(self.confinement.stress));
+            dem.walls[k].servo = (!held).then(|| servo(self.confinement.stress));
         }
         match self.upstream.face {
             UpstreamFace::Fixed => {}
+            UpstreamFace::Piston if held => {}
             UpstreamFace::Piston => {
                 dem.walls[UPSTREAM].servo = Some(servo(
                     self.upstream.stress.unwrap_or(self.confinement.stress),
@@ -1020,9 +1047,19 @@ impl Kind for SandProductionCase {
         let [nx, ny, nz] = s.dims;
         let mut g = Geometry::new(nx, ny, nz);
         let u_lat = s.units.velocity_to_lattice(s.inlet_velocity);
-        g.set_face(Face::XMin, |_, _| Node::Velocity([u_lat, 0.0, 0.0]));
         let r_hole = 0.5 * self.domain.outlet_diameter;
         let fluid_hole = self.outlet.fluid == FluidOutlet::Hole;
+        let walled = self.domain.lateral_fluid == LateralFluid::Wall;
+        let side = if walled { 1.0 } else { 0.0 };
+        if walled {
+            for f in [Face::YMin, Face::YMax, Face::ZMin, Face::ZMax] {
+                g.set_face(f, |_, _| Node::Wall);
+            }
+        }
+        // The inlet and outlet faces whole, their edges included: a fluid node beside a
+        // lateral wall then gets its diagonal inflow from the inlet too (with wall
+        // edges, 3.3% of Q would be missing on a 20 × 20 face).
+        g.set_face(Face::XMin, |_, _| Node::Velocity([u_lat, 0.0, 0.0]));
         g.set_face(Face::XMax, |_, _| Node::Pressure(1.0));
         if fluid_hole {
             // The outlet plane is a wall for the fluid but for the hole: the layer of
@@ -1031,8 +1068,8 @@ impl Kind for SandProductionCase {
             for z in 0..nz {
                 for y in 0..ny {
                     let (py, pz) = (
-                        (y as f64 + 0.5) * dx - 0.5 * w,
-                        (z as f64 + 0.5) * dx - 0.5 * w,
+                        (y as f64 + 0.5 - side) * dx - 0.5 * w,
+                        (z as f64 + 0.5 - side) * dx - 0.5 * w,
                     );
                     if py * py + pz * pz >= r_hole * r_hole {
                         g.set(xl, y, z, Node::Wall);
@@ -1046,13 +1083,21 @@ impl Kind for SandProductionCase {
             s.units,
             s.tau,
             CouplerParams {
-                weighting: self.coupling.weighting_or(WeightingName::SolidFraction),
+                weighting: self.coupling.weighting(),
                 surface_point: self.coupling.surface_point(),
                 depth: self.coupling.depth,
-                periodic: [false, true, true],
-                origin: [-0.5 * dx, 0.5 * dx, 0.5 * dx],
+                periodic: [false, !walled, !walled],
+                origin: [-0.5 * dx, (0.5 - side) * dx, (0.5 - side) * dx],
             },
         );
+        if self.run.hold_grains {
+            let p = &mut dem.particles;
+            for i in 0..p.len() {
+                p.fixed[i] = true;
+                p.velocity[i] = Vec3::zeros();
+                p.angular_velocity[i] = Vec3::zeros();
+            }
+        }
         if let Some(pool) = env.pool {
             dem = dem.with_pool(pool.clone());
         }
@@ -1551,7 +1596,7 @@ impl Model for SandModel {
     fn finish(
         &mut self,
         results: &ResultsFile,
-        _: &OutputDir,
+        out: &OutputDir,
         _: &RunStats,
     ) -> Result<Map<String, Value>, RunError> {
         let (s, sys, tr) = (&self.setup, &self.sys, &self.track);
@@ -1564,6 +1609,7 @@ impl Model for SandModel {
         )?;
         write_dem_state(results, "", &sys.dem)?;
         write_dem_records(results, &sys.dem)?;
+        write_spheres_csv(&out.file("spheres.csv"), &sys.dem)?;
         let (mass, count) = self.produced();
         let remaining: f64 = sys.dem.particles.mass.iter().sum();
         let shear = sys
@@ -1601,6 +1647,7 @@ impl Model for SandModel {
             "permeability_ratio".into(),
             json!(tr.k0.filter(|_| tr.k.is_finite()).map(|k0| tr.k / k0)),
         );
+        m.insert("sample_min_x_m".into(), json!(self.upstream_x()));
         m.insert("tau".into(), json!(s.tau));
         m.insert("substeps".into(), json!(self.substeps));
         m.insert("dem_dt_s".into(), json!(sys.dem.params.dt));

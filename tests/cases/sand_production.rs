@@ -166,3 +166,101 @@ fn bad_sand_cases_are_refused_naming_the_key_and_the_fix() {
     let e = error_of(&with("\n[grains]\nyoung = 1e8\n", &[]));
     assert!(e.contains("grains.young") && e.contains("overlap"), "{e}");
 }
+
+/// Runs the tiny case with the grains held and `weighting` for 0.5 s; returns the
+/// summary, the last outflow (kg/s) and the output folder.
+fn held_run(
+    dir: &std::path::Path,
+    weighting: &str,
+) -> (
+    serde_json::Map<String, serde_json::Value>,
+    f64,
+    std::path::PathBuf,
+) {
+    let text = with(
+        &format!("\n[coupling]\nweighting = \"{weighting}\"\n"),
+        &[(
+            "duration = 0.004\noutput_interval = 0.0004",
+            "duration = 0.5\noutput_interval = 0.025\nhold_grains = true",
+        )],
+    );
+    let out = dir.join(weighting);
+    let opts = RunOptions {
+        threads: Some(2),
+        progress: false,
+        ..RunOptions::new(&out)
+    };
+    let s = lbdem::run(&Case::parse(&text, None).unwrap(), &opts)
+        .unwrap()
+        .summary;
+    let h5 = hdf5::File::open(out.join("results.h5")).unwrap();
+    let flux = *h5
+        .dataset("timeseries/outlet_mass_flux_kg_s")
+        .unwrap()
+        .read_raw::<f64>()
+        .unwrap()
+        .last()
+        .unwrap();
+    (s, flux, out)
+}
+
+/// The issue's goals are the outflow within 1% of Qρ at steady flow and k within 10%
+/// of the `permeability` kind's on the same structure. Neither is met at the τ = 0.505
+/// this case needs (docs/sand_production.md): the outflow still swings by tens of
+/// percent at 0.5 s (weakly damped acoustic waves between the inlet and the outlet),
+/// and at 4 cells per diameter Eq. 22 is ≈ 3× too permeable, B = γ ≈ 6× too tight.
+/// What is asserted: nothing leaves while the grains are held, and the two weightings
+/// bracket the voxelised reference, as the fixed-sphere drags at this τ say they must
+/// (Eq. 22 low, B = γ high).
+#[test]
+fn with_the_grains_held_the_weightings_bracket_the_voxelised_permeability() {
+    let _io = crate::io_lock();
+    let dir = tempfile::tempdir().unwrap();
+    let inflow = 1.25e-7 * 1140.0;
+    let mut k = HashMap::new();
+    let mut held = None;
+    for w in ["noble_torczynski", "solid_fraction"] {
+        let (s, flux, out) = held_run(dir.path(), w);
+        eprintln!(
+            "{w}: outflow {flux} kg/s against Qρ = {inflow}; k = {}",
+            s["final_permeability_m2"]
+        );
+        assert_eq!(s["produced_count"], 0);
+        k.insert(w, s["final_permeability_m2"].as_f64().unwrap());
+        held = Some((s, out));
+    }
+    let (s, out) = held.unwrap();
+    // The same sample, voxelised, in the permeability kind's periodic box, at twice the
+    // resolution (its own error there is ~7%: docs/sand_production.md).
+    let dx = 1.25e-4;
+    let x_min = 0.008 - ((0.008 - s["sample_min_x_m"].as_f64().unwrap()) / dx).round() * dx;
+    let perm = format!(
+        r#"kind = "permeability"
+[lattice]
+dx = {dx}
+tau = 0.8
+[structure]
+type = "spheres"
+file = "{}"
+box_min = [{x_min}, 0.0, 0.0]
+box_max = [0.008, 0.005, 0.005]
+[run]
+tolerance = 1e-7
+"#,
+        out.join("spheres.csv").display()
+    );
+    let p = crate::run_summary(&Case::parse(&perm, None).unwrap());
+    let k_perm = p["permeability_m2"].as_f64().unwrap();
+    eprintln!(
+        "permeability kind: k = {k_perm} m² (porosity {}); PSM/voxel: Eq. 22 {:.2}, B = γ {:.2}",
+        p["porosity"],
+        k["noble_torczynski"] / k_perm,
+        k["solid_fraction"] / k_perm
+    );
+    assert!(
+        k["solid_fraction"] < k_perm && k_perm < k["noble_torczynski"],
+        "B = γ {} < voxel {k_perm} < Eq. 22 {}",
+        k["solid_fraction"],
+        k["noble_torczynski"]
+    );
+}
