@@ -5,7 +5,7 @@
 //! parameters; an error names the key path, its line, what is allowed and the fix.
 
 mod common;
-mod sections;
+pub(crate) mod sections;
 
 pub use crate::kinds::channel::{ChannelCase, ChannelSection, ChannelSetup, ChannelShape};
 pub use crate::kinds::dem::{DemCase, DemRunSection, DemSetup, ParticleEntry, WallEntry};

@@ -73,49 +73,71 @@ impl MaterialSection {
     }
 
     pub(crate) fn validate(&self, ctx: &Context) -> Result<(), CaseError> {
-        let check = |key: &str, ok: bool, v: f64, reason: &str| {
-            if ok {
-                Ok(())
-            } else {
-                Err(ctx.invalid(key, v.to_string(), reason.into()))
-            }
-        };
-        check(
-            "material.density",
-            self.density > 0.0,
-            self.density,
+        validate_material(ctx, "material", &self.material())
+    }
+}
+
+/// The checks of a material written under `[section]`: positive density and Young's
+/// modulus, Poisson's ratio in (−1, 0.5), friction ≥ 0, restitution in (0, 1], rolling
+/// friction ≥ 0.
+pub(crate) fn validate_material(
+    ctx: &Context,
+    section: &str,
+    m: &dem::Material,
+) -> Result<(), CaseError> {
+    let checks: [(&str, bool, f64, &str); 6] = [
+        (
+            "density",
+            m.density > 0.0,
+            m.density,
             "must be positive (kg/m³)",
-        )?;
-        check(
-            "material.young",
-            self.young > 0.0,
-            self.young,
-            "must be positive (Pa)",
-        )?;
-        check(
-            "material.poisson",
-            self.poisson > -1.0 && self.poisson < 0.5,
-            self.poisson,
+        ),
+        ("young", m.young > 0.0, m.young, "must be positive (Pa)"),
+        (
+            "poisson",
+            m.poisson > -1.0 && m.poisson < 0.5,
+            m.poisson,
             "must be in (−1, 0.5)",
-        )?;
-        check(
-            "material.friction",
-            self.friction >= 0.0,
-            self.friction,
-            "must be ≥ 0",
-        )?;
-        check(
-            "material.restitution",
-            self.restitution > 0.0 && self.restitution <= 1.0,
-            self.restitution,
+        ),
+        ("friction", m.friction >= 0.0, m.friction, "must be ≥ 0"),
+        (
+            "restitution",
+            m.restitution > 0.0 && m.restitution <= 1.0,
+            m.restitution,
             "must be in (0, 1]",
-        )?;
-        check(
-            "material.rolling_friction",
-            self.rolling_friction >= 0.0,
-            self.rolling_friction,
+        ),
+        (
+            "rolling_friction",
+            m.rolling_friction >= 0.0,
+            m.rolling_friction,
             "must be ≥ 0",
-        )
+        ),
+    ];
+    for (key, ok, v, reason) in checks {
+        if !ok {
+            return Err(ctx.invalid(&format!("{section}.{key}"), v.to_string(), reason.into()));
+        }
+    }
+    Ok(())
+}
+
+/// The radius distribution named `name` over `[min, max]` (log-normal: `median`, by
+/// default the middle, and `sigma`, by default 0.2).
+pub(crate) fn radius_distribution(
+    name: DistributionName,
+    min: f64,
+    max: f64,
+    median: Option<f64>,
+    sigma: Option<f64>,
+) -> dem::RadiusDistribution {
+    match name {
+        DistributionName::Uniform => dem::RadiusDistribution::Uniform { min, max },
+        DistributionName::Lognormal => dem::RadiusDistribution::LogNormal {
+            median: median.unwrap_or(0.5 * (min + max)),
+            sigma: sigma.unwrap_or(0.2),
+            min,
+            max,
+        },
     }
 }
 
@@ -161,20 +183,13 @@ fn d_seed() -> u64 {
 impl SampleSection {
     /// The radius distribution.
     pub fn radii(&self) -> dem::RadiusDistribution {
-        match self.distribution {
-            DistributionName::Uniform => dem::RadiusDistribution::Uniform {
-                min: self.radius_min,
-                max: self.radius_max,
-            },
-            DistributionName::Lognormal => dem::RadiusDistribution::LogNormal {
-                median: self
-                    .radius_median
-                    .unwrap_or(0.5 * (self.radius_min + self.radius_max)),
-                sigma: self.radius_sigma.unwrap_or(0.2),
-                min: self.radius_min,
-                max: self.radius_max,
-            },
-        }
+        radius_distribution(
+            self.distribution,
+            self.radius_min,
+            self.radius_max,
+            self.radius_median,
+            self.radius_sigma,
+        )
     }
 
     pub(crate) fn validate(&self, ctx: &Context) -> Result<(), CaseError> {

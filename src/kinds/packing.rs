@@ -82,6 +82,29 @@ pub struct BondsSection {
 fn d_ratio() -> f64 {
     2.5
 }
+
+impl BondsSection {
+    /// A positive strength and, when given, a positive modulus.
+    pub(crate) fn validate(&self, ctx: &Context) -> Result<(), CaseError> {
+        if !(self.tensile_strength > 0.0) {
+            return Err(ctx.invalid(
+                "bonds.tensile_strength",
+                self.tensile_strength.to_string(),
+                "must be positive (Pa)".into(),
+            ));
+        }
+        if let Some(m) = self.modulus
+            && !(m > 0.0)
+        {
+            return Err(ctx.invalid(
+                "bonds.modulus",
+                m.to_string(),
+                "must be positive (Pa)".into(),
+            ));
+        }
+        Ok(())
+    }
+}
 fn d_one() -> f64 {
     1.0
 }
@@ -130,22 +153,7 @@ impl PackingCase {
             ));
         }
         if let Some(b) = &self.bonds {
-            if !(b.tensile_strength > 0.0) {
-                return Err(ctx.invalid(
-                    "bonds.tensile_strength",
-                    b.tensile_strength.to_string(),
-                    "must be positive (Pa)".into(),
-                ));
-            }
-            if let Some(m) = b.modulus
-                && !(m > 0.0)
-            {
-                return Err(ctx.invalid(
-                    "bonds.modulus",
-                    m.to_string(),
-                    "must be positive (Pa)".into(),
-                ));
-            }
+            b.validate(ctx)?;
         }
         Ok(())
     }

@@ -19,6 +19,7 @@ use serde_json::{Map, Value, json};
 
 use super::packing::{BondsSection, write_spheres_csv};
 use super::{Build, Guards, Kind, Model, Observation, Schedule};
+use crate::case::sections::{radius_distribution, validate_material};
 use crate::case::{
     CollisionName, Context, CouplingSection, Derived, DistributionName, LatticeSection, cells,
     positive,
@@ -227,20 +228,13 @@ impl GrainsSection {
 
     /// The radius distribution.
     pub fn radii(&self) -> dem::RadiusDistribution {
-        match self.distribution {
-            DistributionName::Uniform => dem::RadiusDistribution::Uniform {
-                min: self.radius_min,
-                max: self.radius_max,
-            },
-            DistributionName::Lognormal => dem::RadiusDistribution::LogNormal {
-                median: self
-                    .radius_median
-                    .unwrap_or(0.5 * (self.radius_min + self.radius_max)),
-                sigma: self.radius_sigma.unwrap_or(0.2),
-                min: self.radius_min,
-                max: self.radius_max,
-            },
-        }
+        radius_distribution(
+            self.distribution,
+            self.radius_min,
+            self.radius_max,
+            self.radius_median,
+            self.radius_sigma,
+        )
     }
 
     /// Mean grain volume (m³) of the distribution (uniform: exact; log-normal: of the
@@ -260,55 +254,13 @@ impl GrainsSection {
     }
 
     fn validate(&self, ctx: &Context) -> Result<(), CaseError> {
-        let m = self.material();
-        let checks: [(&str, bool, f64, &str); 7] = [
-            (
-                "grains.density",
-                m.density > 0.0,
-                m.density,
-                "must be positive (kg/m³)",
-            ),
-            (
-                "grains.young",
-                m.young > 0.0,
-                m.young,
-                "must be positive (Pa)",
-            ),
-            (
-                "grains.poisson",
-                m.poisson > -1.0 && m.poisson < 0.5,
-                m.poisson,
-                "must be in (−1, 0.5)",
-            ),
-            (
-                "grains.friction",
-                m.friction >= 0.0,
-                m.friction,
-                "must be ≥ 0",
-            ),
-            (
-                "grains.restitution",
-                m.restitution > 0.0 && m.restitution <= 1.0,
-                m.restitution,
-                "must be in (0, 1]",
-            ),
-            (
-                "grains.rolling_friction",
-                m.rolling_friction >= 0.0,
-                m.rolling_friction,
-                "must be ≥ 0",
-            ),
-            (
+        validate_material(ctx, "grains", &self.material())?;
+        if !(self.solid_fraction > 0.3 && self.solid_fraction < 0.7) {
+            return Err(ctx.invalid(
                 "grains.solid_fraction",
-                self.solid_fraction > 0.3 && self.solid_fraction < 0.7,
-                self.solid_fraction,
-                "must be in (0.3, 0.7): a random packing of spheres",
-            ),
-        ];
-        for (key, ok, v, reason) in checks {
-            if !ok {
-                return Err(ctx.invalid(key, v.to_string(), reason.into()));
-            }
+                self.solid_fraction.to_string(),
+                "must be in (0.3, 0.7): a random packing of spheres".into(),
+            ));
         }
         if !(self.radius_min > 0.0 && self.radius_max >= self.radius_min) {
             return Err(ctx.invalid(
@@ -700,23 +652,7 @@ impl SandProductionCase {
                 ),
             ));
         }
-        let b = &self.bonds;
-        if !(b.tensile_strength > 0.0) {
-            return Err(ctx.invalid(
-                "bonds.tensile_strength",
-                b.tensile_strength.to_string(),
-                "must be positive (Pa)".into(),
-            ));
-        }
-        if let Some(m) = b.modulus
-            && !(m > 0.0)
-        {
-            return Err(ctx.invalid(
-                "bonds.modulus",
-                m.to_string(),
-                "must be positive (Pa)".into(),
-            ));
-        }
+        self.bonds.validate(ctx)?;
         if let Some(s) = self.upstream.stress
             && !(s > 0.0)
         {
