@@ -264,3 +264,38 @@ tolerance = 1e-7
         k["noble_torczynski"]
     );
 }
+
+#[test]
+fn an_interrupted_run_leaves_a_readable_consistent_file() {
+    let _io = crate::io_lock();
+    let case = Case::parse(&with("", &[("duration = 0.004", "duration = 1.0")]), None).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("stopped");
+    let opts = RunOptions {
+        threads: Some(2),
+        progress: false,
+        ..RunOptions::new(&out)
+    };
+    // Ctrl-C after a few seconds: during the preparation or the injection.
+    let stop = opts.stop.clone();
+    let timer = std::thread::spawn(move || {
+        std::thread::sleep(std::time::Duration::from_secs(4));
+        stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    });
+    let s = lbdem::run(&case, &opts).unwrap().summary;
+    timer.join().unwrap();
+    assert_eq!(s["interrupted"], true);
+    assert!(s["simulated_time_s"].as_f64().unwrap() < 1.0);
+    let h5 = hdf5::File::open(out.join("results.h5")).unwrap();
+    let read = |p: &str| h5.dataset(p).unwrap().read_raw::<f64>().unwrap();
+    let m = read("timeseries/produced_mass_kg");
+    assert!(!m.is_empty());
+    assert_eq!(*m.last().unwrap(), s["produced_mass_kg"].as_f64().unwrap());
+    assert_eq!(
+        read("removed/mass_kg").iter().sum::<f64>(),
+        s["produced_mass_kg"].as_f64().unwrap()
+    );
+    let initial = s["initial_particle_mass_kg"].as_f64().unwrap();
+    let left: f64 = read("particles/mass").iter().sum();
+    assert!((initial - left - s["produced_mass_kg"].as_f64().unwrap()).abs() <= 1e-12 * initial);
+}
