@@ -930,9 +930,8 @@ impl Kind for SandProductionCase {
         self.derived_table(s)
     }
 
-    fn limit_steps(&mut self, s: &SandSetup, steps: u64) {
+    fn limit_steps(&mut self, _: &SandSetup, steps: u64) {
         self.run.max_steps = Some(self.run.max_steps.map_or(steps, |m| m.min(steps)));
-        let _ = s;
     }
 
     fn build(&self, s: &SandSetup, env: &Build) -> Result<Box<dyn Model>, RunError> {
