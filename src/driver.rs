@@ -196,6 +196,7 @@ pub(crate) fn drive(
                 break;
             }
             model.engine_mut().advance()?;
+            model.after_step();
         }
         stepping += t0.elapsed().as_secs_f64();
         let since = model.engine().steps() - before;

@@ -102,6 +102,9 @@ pub trait Model: Send + Sync {
         sums: Option<&lbm::FluidSums>,
         since: u64,
     ) -> Result<Observation, RunError>;
+    /// Called by the run driver after every step (a cheap per-step record, e.g. a
+    /// flux to integrate); nothing by default.
+    fn after_step(&mut self) {}
     /// Writes a snapshot at a check (only where [`Schedule::snapshots`]).
     fn snapshot(&self, _results: &ResultsFile) -> Result<(), RunError> {
         Ok(())

@@ -505,10 +505,17 @@ const POROSITY_ESTIMATE: f64 = 0.4;
 const PEAK_FACTOR: f64 = 3.0;
 /// Bonds per grain assumed for the bonds' stable-step estimate before bonding.
 const BONDS_PER_GRAIN: f64 = 8.0;
-/// Particle-steps per second assumed for the run-time estimate (2 threads).
-const NOMINAL_PARTICLE_STEPS: f64 = 5e6;
-/// Coupled lattice-node updates per second assumed for the run-time estimate.
-const NOMINAL_COUPLED_LUPS: f64 = 40e6;
+/// Particle-steps per second assumed for the run-time estimates (2 threads; the sand
+/// bench measured 4.3·10⁶ in the injection, docs/performance.md).
+const NOMINAL_PARTICLE_STEPS: f64 = 4e6;
+/// Lattice-node updates per second of the fluid side of a coupled step (2 threads;
+/// the sand bench: 27·10⁶ with a third of the cells covered).
+const NOMINAL_COUPLED_LUPS: f64 = 25e6;
+/// Compaction steps per step of the servo's top speed over the loose box's excess
+/// length, plus the steps of the two later stages (fitted to the small and the paper's
+/// case: 7.0 and 5.7, and 22 000 to 39 000 steps).
+const COMPACTION_SLOWDOWN: f64 = 7.0;
+const LATER_STAGES_STEPS: f64 = 3e4;
 
 /// Everything a sand-production run needs, derived from the case.
 #[derive(Clone, Debug)]
@@ -914,6 +921,16 @@ impl SandProductionCase {
             Some((estimate, "s")),
             None,
         );
+        // The axial compaction: the servo moves at most 0.002 r_min per step.
+        let travel =
+            (s.loose_length - self.domain.sample_length) / (0.002 * self.grains.radius_min);
+        let preparation = s.count as f64 * (COMPACTION_SLOWDOWN * travel + LATER_STAGES_STEPS)
+            / NOMINAL_PARTICLE_STEPS;
+        d.push(
+            "estimated preparation time (2 threads)",
+            Some((preparation, "s")),
+            None,
+        );
         d
     }
 }
@@ -1230,6 +1247,12 @@ struct Track {
     porosity: f64,
     /// Mass of the grains at the start (kg).
     sample_mass: f64,
+    /// Fluid mass through the last fluid layer since the start (kg), summed every step.
+    outflow: f64,
+    /// Fluid mass through the first fluid layer since the start (kg).
+    inflow: f64,
+    /// `outflow` and the time at the previous row.
+    outflow_row: (f64, f64),
 }
 
 /// A sand-production run.
@@ -1435,6 +1458,12 @@ impl Model for SandModel {
             _ => 0.0,
         };
         tr.history.push((t, mass));
+        let mean_outflow = if t > tr.outflow_row.1 {
+            (tr.outflow - tr.outflow_row.0) / (t - tr.outflow_row.1)
+        } else {
+            0.0
+        };
+        tr.outflow_row = (tr.outflow, t);
         tr.porosity = porosity;
         tr.porosity0.get_or_insert(porosity);
         tr.k = k;
@@ -1486,6 +1515,9 @@ impl Model for SandModel {
             ("broken_bonds_shear", shear as f64),
             ("mean_fluid_velocity_m_s", mean_u),
             ("outlet_mass_flux_kg_s", flux_out),
+            ("outflow_mass_kg", tr.outflow),
+            ("inflow_mass_kg", tr.inflow),
+            ("mean_outflow_kg_s", mean_outflow),
             ("pressure_drop_pa", dp),
             ("permeability_m2", if k.is_finite() { k } else { 0.0 }),
             (
@@ -1521,6 +1553,16 @@ impl Model for SandModel {
             ),
             done,
         })
+    }
+
+    /// Integrates the flow through the first and the last fluid layers (two node planes
+    /// a step).
+    fn after_step(&mut self) {
+        let dt = self.setup.units.dt;
+        let q = self.plane_flux(self.setup.dims[0] - 2);
+        self.track.outflow += q * dt;
+        let q = self.plane_flux(1);
+        self.track.inflow += q * dt;
     }
 
     /// The logs of produced grains and broken bonds, rewritten at every row.

@@ -168,12 +168,14 @@ fn bad_sand_cases_are_refused_naming_the_key_and_the_fix() {
 }
 
 /// Runs the tiny case with the grains held and `weighting` for 0.5 s; returns the
-/// summary, the last outflow (kg/s) and the output folder.
+/// summary, the mean outflow and inflow over the second half (kg/s) and the output
+/// folder.
 fn held_run(
     dir: &std::path::Path,
     weighting: &str,
 ) -> (
     serde_json::Map<String, serde_json::Value>,
+    f64,
     f64,
     std::path::PathBuf,
 ) {
@@ -194,45 +196,60 @@ fn held_run(
         .unwrap()
         .summary;
     let h5 = hdf5::File::open(out.join("results.h5")).unwrap();
-    let flux = *h5
-        .dataset("timeseries/outlet_mass_flux_kg_s")
-        .unwrap()
-        .read_raw::<f64>()
-        .unwrap()
-        .last()
-        .unwrap();
-    (s, flux, out)
+    let read = |p: &str| h5.dataset(p).unwrap().read_raw::<f64>().unwrap();
+    // The mean outflow over the second half of the run, from the outflow integrated
+    // every step.
+    let (t, m, i) = (
+        read("timeseries/time_s"),
+        read("timeseries/outflow_mass_kg"),
+        read("timeseries/inflow_mass_kg"),
+    );
+    let (a, b) = (t.len() / 2, t.len() - 1);
+    let flux = |m: &[f64]| (m[b] - m[a]) / (t[b] - t[a]);
+    (s, flux(&m), flux(&i), out)
 }
 
-/// The issue's goals are the outflow within 1% of Qρ at steady flow and k within 10%
-/// of the `permeability` kind's on the same structure. Neither is met at the τ = 0.505
-/// this case needs (docs/sand_production.md): the outflow still swings by tens of
-/// percent at 0.5 s (weakly damped acoustic waves between the inlet and the outlet),
-/// and at 4 cells per diameter Eq. 22 is ≈ 3× too permeable, B = γ ≈ 6× too tight.
-/// What is asserted: nothing leaves while the grains are held, and the two weightings
-/// bracket the voxelised reference, as the fixed-sphere drags at this τ say they must
-/// (Eq. 22 low, B = γ high).
+/// With the grains held, the mean outflow over the second half of 0.5 s equals the
+/// mean inflow within 1% (the instantaneous outflow still swings by tens of percent:
+/// weakly damped acoustic waves at τ = 0.505). The issue's other goal, k within 10% of the
+/// `permeability` kind's on the same structure, is missed at this τ and 4 cells per
+/// diameter (docs/sand_production.md: Eq. 22 ≈ 3× too permeable, B = γ ≈ 8× too
+/// tight); what is asserted is that the two weightings bracket the voxelised
+/// reference, as the fixed-sphere drags at this τ say they must (Eq. 22 low, B = γ
+/// high).
 #[test]
-fn with_the_grains_held_the_weightings_bracket_the_voxelised_permeability() {
+fn with_the_grains_held_mass_is_conserved_and_the_weightings_bracket_the_voxelised_k() {
     let _io = crate::io_lock();
     let dir = tempfile::tempdir().unwrap();
     let inflow = 1.25e-7 * 1140.0;
     let mut k = HashMap::new();
     let mut held = None;
     for w in ["noble_torczynski", "solid_fraction"] {
-        let (s, flux, out) = held_run(dir.path(), w);
+        let (s, flux, influx, out) = held_run(dir.path(), w);
         eprintln!(
-            "{w}: outflow {flux} kg/s against Qρ = {inflow}; k = {}",
+            "{w}: mean outflow {flux} kg/s, inflow {influx} kg/s, Qρ = {inflow}; k = {}",
             s["final_permeability_m2"]
         );
         assert_eq!(s["produced_count"], 0);
+        // Mass is conserved through the sample …
+        assert!(
+            (flux / influx - 1.0).abs() < 0.01,
+            "{w}: mean outflow {flux} against the inflow {influx}"
+        );
+        // … and the inlet delivers Q at the inlet's density, which exceeds the
+        // reference by the pressure drop over ρ c_s² (weak compressibility: ~2% for
+        // B = γ's tight sample, 0.1% for Eq. 22's).
+        assert!(
+            influx >= 0.99 * inflow && influx < 1.05 * inflow,
+            "{w}: inflow {influx} against Qρ = {inflow}"
+        );
         k.insert(w, s["final_permeability_m2"].as_f64().unwrap());
         held = Some((s, out));
     }
     let (s, out) = held.unwrap();
     // The same sample, voxelised, in the permeability kind's periodic box, at twice the
     // resolution (its own error there is ~7%: docs/sand_production.md).
-    let dx = 1.25e-4;
+    let dx: f64 = 1.25e-4;
     let x_min = 0.008 - ((0.008 - s["sample_min_x_m"].as_f64().unwrap()) / dx).round() * dx;
     let perm = format!(
         r#"kind = "permeability"
