@@ -18,19 +18,12 @@
 use std::sync::Arc;
 use std::time::Instant;
 
-use testkit::median;
+use testkit::{env_or, median};
 
 use coupling::{Coupler, CouplerParams, Units};
 use dem::Particles;
 use dem::math::Vec3;
 use lbm::{Collision, Geometry, Params, Solver};
-
-fn env(name: &str, default: usize) -> usize {
-    std::env::var(name)
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(default)
-}
 
 fn main() {
     // 305 spheres cover 10% of the cells (the figure), 400 fill ~10% of the
@@ -53,10 +46,10 @@ fn main() {
 }
 
 fn bench(spheres: usize) {
-    let reps = env("LBDEM_BENCH_REPS", 5);
-    let steps = env("LBDEM_BENCH_STEPS", 20);
-    let threads = env("LBDEM_BENCH_THREADS", 2);
-    let depth = env("LBDEM_BENCH_DEPTH", CouplerParams::default().depth as usize) as u32;
+    let reps = env_or("LBDEM_BENCH_REPS", 5);
+    let steps = env_or("LBDEM_BENCH_STEPS", 20);
+    let threads = env_or("LBDEM_BENCH_THREADS", 2);
+    let depth = env_or("LBDEM_BENCH_DEPTH", CouplerParams::default().depth as usize) as u32;
     let pool = Arc::new(
         rayon::ThreadPoolBuilder::new()
             .num_threads(threads)

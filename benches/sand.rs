@@ -15,19 +15,12 @@
 use std::time::Instant;
 
 use lbdem::{Case, Simulation};
-use testkit::median;
-
-fn env(name: &str, default: usize) -> usize {
-    std::env::var(name)
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(default)
-}
+use testkit::{env_or, median};
 
 fn main() {
-    let reps = env("LBDEM_BENCH_REPS", 5);
-    let steps = env("LBDEM_BENCH_STEPS", 5);
-    let threads = env("LBDEM_BENCH_THREADS", 2);
+    let reps = env_or("LBDEM_BENCH_REPS", 5);
+    let steps = env_or("LBDEM_BENCH_STEPS", 5);
+    let threads = env_or("LBDEM_BENCH_THREADS", 2);
     let path = std::env::var("LBDEM_BENCH_CASE").unwrap_or_else(|_| {
         concat!(env!("CARGO_MANIFEST_DIR"), "/examples/sand_production.toml").into()
     });

@@ -18,6 +18,14 @@ pub fn io_lock() -> std::sync::MutexGuard<'static, ()> {
     LOCK.lock().unwrap_or_else(|e| e.into_inner())
 }
 
+/// The error a bad case text is refused with (panics if it is accepted).
+pub fn error_of(text: &str) -> String {
+    lbdem::Case::parse(text, None)
+        .err()
+        .map(|e| e.to_string())
+        .unwrap_or_else(|| panic!("accepted:\n{text}"))
+}
+
 /// Runs `case` on two threads into a temporary folder and returns its summary.
 pub fn run_summary(case: &lbdem::Case) -> serde_json::Map<String, serde_json::Value> {
     let dir = tempfile::tempdir().unwrap();

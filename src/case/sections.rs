@@ -239,8 +239,9 @@ impl SampleSection {
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CouplingSection {
-    /// `"noble_torczynski"` (Eq. 22, the default) or `"solid_fraction"` (`B = γ`).
-    pub weighting: Option<WeightingName>,
+    /// `"noble_torczynski"` (Eq. 22, default) or `"solid_fraction"` (`B = γ`).
+    #[serde(default)]
+    pub weighting: WeightingName,
     /// `"node"` (default) or `"centroid"`: the point of a covered cell whose rigid-body
     /// velocity it is given (and the arm of its torque).
     #[serde(default)]
@@ -265,7 +266,7 @@ fn d_max_disp() -> f64 {
 impl Default for CouplingSection {
     fn default() -> Self {
         Self {
-            weighting: None,
+            weighting: WeightingName::default(),
             surface_point: SurfacePointName::default(),
             depth: d_depth(),
             substeps: None,
@@ -305,17 +306,35 @@ impl CouplingSection {
         }
     }
 
-    /// The coupling crate's weighting (Eq. 22 when absent).
+    /// The coupling crate's weighting.
     pub fn weighting(&self) -> Weighting {
-        self.weighting_or(WeightingName::NobleTorczynski)
-    }
-
-    /// The coupling crate's weighting, `default` when absent.
-    pub fn weighting_or(&self, default: WeightingName) -> Weighting {
-        match self.weighting.unwrap_or(default) {
+        match self.weighting {
             WeightingName::NobleTorczynski => Weighting::NobleTorczynski,
             WeightingName::SolidFraction => Weighting::SolidFraction,
         }
+    }
+
+    /// Refuses `substeps` DEM steps per lattice step of `lattice_dt` (s) when they give
+    /// a DEM step above 0.25 × the Rayleigh step `rayleigh_dt` (s).
+    pub(crate) fn check_substeps(
+        &self,
+        ctx: &Context,
+        substeps: u32,
+        lattice_dt: f64,
+        rayleigh_dt: f64,
+    ) -> Result<(), CaseError> {
+        if lattice_dt / substeps as f64 > 0.25 * rayleigh_dt {
+            return Err(ctx.invalid(
+                "coupling.substeps",
+                substeps.to_string(),
+                format!(
+                    "gives a DEM step of {:.3e} s above 0.25 × the Rayleigh step {rayleigh_dt:.3e} s; use at least {} or leave it out",
+                    lattice_dt / substeps as f64,
+                    coupling::CoupledSystem::substeps_for(lattice_dt, rayleigh_dt, 0.25)
+                ),
+            ));
+        }
+        Ok(())
     }
 
     pub(crate) fn validate(&self, ctx: &Context) -> Result<(), CaseError> {

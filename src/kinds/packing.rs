@@ -83,6 +83,31 @@ fn d_ratio() -> f64 {
     2.5
 }
 
+/// The checks of a compaction written under `[section]`: a relative stress tolerance
+/// in (0, 0.5) and a step of at most 0.3 Rayleigh steps.
+pub(crate) fn validate_compaction(
+    ctx: &Context,
+    section: &str,
+    tolerance: f64,
+    dt_fraction: f64,
+) -> Result<(), CaseError> {
+    if !(tolerance > 0.0 && tolerance < 0.5) {
+        return Err(ctx.invalid(
+            &format!("{section}.tolerance"),
+            tolerance.to_string(),
+            "must be in (0, 0.5)".into(),
+        ));
+    }
+    if !(dt_fraction > 0.0 && dt_fraction <= 0.3) {
+        return Err(ctx.invalid(
+            &format!("{section}.dt_fraction"),
+            dt_fraction.to_string(),
+            "must be in (0, 0.3]: the step is this fraction of the Rayleigh step".into(),
+        ));
+    }
+    Ok(())
+}
+
 impl BondsSection {
     /// A positive strength and, when given, a positive modulus.
     pub(crate) fn validate(&self, ctx: &Context) -> Result<(), CaseError> {
@@ -138,20 +163,7 @@ impl PackingCase {
                 "must be a positive stress (Pa)".into(),
             ));
         }
-        if !(c.tolerance > 0.0 && c.tolerance < 0.5) {
-            return Err(ctx.invalid(
-                "compaction.tolerance",
-                c.tolerance.to_string(),
-                "must be in (0, 0.5)".into(),
-            ));
-        }
-        if !(c.dt_fraction > 0.0 && c.dt_fraction <= 0.3) {
-            return Err(ctx.invalid(
-                "compaction.dt_fraction",
-                c.dt_fraction.to_string(),
-                "must be in (0, 0.3]: the step is this fraction of the Rayleigh step".into(),
-            ));
-        }
+        validate_compaction(ctx, "compaction", c.tolerance, c.dt_fraction)?;
         if let Some(b) = &self.bonds {
             b.validate(ctx)?;
         }

@@ -17,7 +17,7 @@ use lbm::{Face, Geometry, Node};
 use serde::Deserialize;
 use serde_json::{Map, Value, json};
 
-use super::packing::{BondsSection, write_spheres_csv};
+use super::packing::{BondsSection, validate_compaction, write_spheres_csv};
 use super::{Build, Guards, Kind, Model, Observation, Schedule};
 use crate::case::sections::{radius_distribution, validate_material};
 use crate::case::{
@@ -446,6 +446,22 @@ pub struct SandRun {
     pub hold_grains: bool,
 }
 
+impl SandRun {
+    /// The lattice steps of the run at a lattice step of `dt` (s) — `duration`, capped
+    /// by `max_steps` — and the steps between rows (`output_interval`).
+    fn steps(&self, dt: f64) -> (u64, u64) {
+        let mut steps = (self.duration / dt).ceil().max(1.0) as u64;
+        if let Some(cap) = self.max_steps {
+            steps = steps.min(cap);
+        }
+        let interval = self.output_interval.unwrap_or(self.duration / 100.0);
+        (
+            steps,
+            ((interval / dt).round() as u64).clamp(1, steps.max(1)),
+        )
+    }
+}
+
 /// A sand-production case file.
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -544,10 +560,6 @@ pub struct SandSetup {
     pub rayleigh_dt: f64,
     /// Stable step of the bonds, estimated (s).
     pub bond_dt: f64,
-    /// Lattice steps of the run.
-    pub steps: u64,
-    /// Lattice steps between rows.
-    pub check_interval: u64,
     /// Overlap over radius of a mean grain at the confining stress (Hertz).
     pub overlap_ratio: f64,
     /// Bond modulus (Pa).
@@ -670,20 +682,7 @@ impl SandProductionCase {
             ));
         }
         let c = &self.confinement;
-        if !(c.tolerance > 0.0 && c.tolerance < 0.5) {
-            return Err(ctx.invalid(
-                "confinement.tolerance",
-                c.tolerance.to_string(),
-                "must be in (0, 0.5)".into(),
-            ));
-        }
-        if !(c.dt_fraction > 0.0 && c.dt_fraction <= 0.3) {
-            return Err(ctx.invalid(
-                "confinement.dt_fraction",
-                c.dt_fraction.to_string(),
-                "must be in (0, 0.3]: the step is this fraction of the Rayleigh step".into(),
-            ));
-        }
+        validate_compaction(ctx, "confinement", c.tolerance, c.dt_fraction)?;
         if !(l.max_mach > 0.0 && l.max_mach < 0.5) {
             return Err(ctx.invalid(
                 "lattice.max_mach",
@@ -758,17 +757,8 @@ impl SandProductionCase {
             Some(n) => n,
             None => CoupledSystem::substeps_for(units.dt, dem_dt, 1.0),
         };
-        if units.dt / substeps as f64 > 0.25 * rayleigh_dt {
-            return Err(ctx.invalid(
-                "coupling.substeps",
-                substeps.to_string(),
-                format!(
-                    "gives a DEM step of {:.3e} s above 0.25 × the Rayleigh step {rayleigh_dt:.3e} s; use at least {} or leave it out",
-                    units.dt / substeps as f64,
-                    CoupledSystem::substeps_for(units.dt, rayleigh_dt, 0.25)
-                ),
-            ));
-        }
+        self.coupling
+            .check_substeps(ctx, substeps, units.dt, rayleigh_dt)?;
         // Overlap at the confining stress: a contact carries ≈ σ (2r)² (Hertz, R* = r/2).
         let r = self.mean_radius();
         let e_star = m.young / (2.0 * (1.0 - m.poisson * m.poisson));
@@ -799,12 +789,6 @@ impl SandProductionCase {
                 return Err(ctx.invalid(key, v.to_string(), "must be positive (SI)".into()));
             }
         }
-        let mut steps = (run.duration / units.dt).ceil().max(1.0) as u64;
-        if let Some(cap) = run.max_steps {
-            steps = steps.min(cap);
-        }
-        let interval = run.output_interval.unwrap_or(run.duration / 100.0);
-        let check_interval = ((interval / units.dt).round() as u64).clamp(1, steps.max(1));
         // Fluid cells past the outlet plane, so that a grain leaving through the hole
         // (removed once its centre crosses) never covers the pressure boundary.
         let buffer = (4.0 * g.radius_max / l.dx).ceil() as usize + 2;
@@ -821,8 +805,6 @@ impl SandProductionCase {
             substeps,
             rayleigh_dt,
             bond_dt,
-            steps,
-            check_interval,
             overlap_ratio: overlap / r,
             bond_modulus: bp.modulus,
         })
@@ -911,10 +893,11 @@ impl SandProductionCase {
             Some(s.overlap_ratio),
         );
         d.push("bond modulus", Some((s.bond_modulus, "Pa")), None);
-        d.push("lattice steps", None, Some(s.steps as f64));
+        let steps = self.run.steps(s.units.dt).0 as f64;
+        d.push("lattice steps", None, Some(steps));
         let cells = (s.dims[0] * s.dims[1] * s.dims[2]) as f64;
-        let dem_steps = s.steps as f64 * s.substeps as f64;
-        let estimate = cells * s.steps as f64 / NOMINAL_COUPLED_LUPS
+        let dem_steps = steps * s.substeps as f64;
+        let estimate = cells * steps / NOMINAL_COUPLED_LUPS
             + dem_steps * s.count as f64 / NOMINAL_PARTICLE_STEPS;
         d.push(
             "estimated run time (2 threads, after preparation)",
@@ -1415,16 +1398,10 @@ impl Model for SandModel {
         }
     }
     fn schedule(&self) -> Schedule {
-        let run = &self.case.run;
-        let dt = self.setup.units.dt;
-        let mut steps = (run.duration / dt).ceil().max(1.0) as u64;
-        if let Some(cap) = run.max_steps {
-            steps = steps.min(cap);
-        }
-        let interval = run.output_interval.unwrap_or(run.duration / 100.0);
+        let (steps, check_interval) = self.case.run.steps(self.setup.units.dt);
         Schedule {
             max_steps: steps,
-            check_interval: ((interval / dt).round() as u64).clamp(1, steps.max(1)),
+            check_interval,
             tolerance: None,
             per_step: false,
             record_initial: true,

@@ -270,17 +270,8 @@ impl SettlingSphereCase {
             .coupling
             .substeps
             .unwrap_or_else(|| coupling::CoupledSystem::substeps_for(units.dt, rayleigh_dt, 0.2));
-        if units.dt / substeps as f64 > 0.25 * rayleigh_dt {
-            return Err(ctx.invalid(
-                "coupling.substeps",
-                substeps.to_string(),
-                format!(
-                    "gives a DEM step of {:.3e} s above 0.25 × the Rayleigh step {rayleigh_dt:.3e} s; use at least {} or leave it out",
-                    units.dt / substeps as f64,
-                    coupling::CoupledSystem::substeps_for(units.dt, rayleigh_dt, 0.25)
-                ),
-            ));
-        }
+        self.coupling
+            .check_substeps(ctx, substeps, units.dt, rayleigh_dt)?;
         if substeps > 100_000 {
             return Err(ctx.invalid(
                 "material.young",

@@ -2,6 +2,8 @@
 
 use lbdem::Case;
 
+use crate::error_of;
+
 const GOOD: &str = r#"kind = "channel"
 
 [lattice]
@@ -12,13 +14,6 @@ tau = 0.8
 width = 1.6e-3
 acceleration = 1.0e-4
 "#;
-
-fn error_of(text: &str) -> String {
-    Case::parse(text, None)
-        .err()
-        .map(|e| e.to_string())
-        .unwrap_or_else(|| panic!("accepted:\n{text}"))
-}
 
 #[test]
 fn the_reference_case_is_accepted() {

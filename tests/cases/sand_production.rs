@@ -6,6 +6,8 @@ use std::collections::HashMap;
 
 use lbdem::{Case, RunOptions};
 
+use crate::error_of;
+
 /// ~120 grains of 1 mm in a 5 × 5 × 4 mm sample with a 3 mm hole, 4 cells per
 /// diameter.
 const TINY: &str = r#"kind = "sand_production"
@@ -41,13 +43,6 @@ fn with(extra: &str, replace: &[(&str, &str)]) -> String {
     }
     s.push_str(extra);
     s
-}
-
-fn error_of(text: &str) -> String {
-    Case::parse(text, None)
-        .err()
-        .map(|e| e.to_string())
-        .unwrap_or_else(|| panic!("accepted:\n{text}"))
 }
 
 #[test]

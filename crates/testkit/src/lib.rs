@@ -32,6 +32,15 @@ impl Lcg {
     }
 }
 
+/// The environment variable `name` parsed as a `T`, or `default` when it is unset or
+/// does not parse (the benches' knobs).
+pub fn env_or<T: std::str::FromStr>(name: &str, default: T) -> T {
+    std::env::var(name)
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(default)
+}
+
 /// The median of `v` (the upper one of an even count).
 ///
 /// # Panics
