@@ -13,7 +13,8 @@ use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use lbm::Solver;
 use serde_json::{Map, Value, json};
 
-use crate::case::Case;
+use crate::case::{Case, CheckpointSection};
+use crate::checkpoint::{self, CHECKPOINT_FILE, Position};
 use crate::error::RunError;
 use crate::kinds::{Build, Guards, Model};
 use crate::output::{OutputDir, RESULTS_FILE, ResultsFile};
@@ -94,6 +95,115 @@ pub struct RunStats {
 pub fn run(case: &Case, opts: &RunOptions) -> Result<RunOutcome, RunError> {
     let out = OutputDir::prepare(&opts.out, opts.force)?;
     out.write_case(&case.source)?;
+    execute(case, opts, &out, None)
+}
+
+/// Continues the run in `opts.out` from its checkpoint (`checkpoint.lbdem`): the case
+/// is the checkpoint's, or `case` when given; a case that differs from the
+/// checkpoint's (but for `[checkpoint]`), or a checkpoint of another lbdem version, is
+/// refused with what differs unless `opts.force`. The results are, bit for bit, those
+/// of the run had it not been stopped.
+pub fn resume(case: Option<&Case>, opts: &RunOptions) -> Result<RunOutcome, RunError> {
+    let dir = &opts.out;
+    if !dir.is_dir() {
+        return Err(RunError::Resume(format!(
+            "{} is not a run's output directory",
+            dir.display()
+        )));
+    }
+    let path = dir.join(CHECKPOINT_FILE);
+    let header = checkpoint::read_header(&path)?;
+    let version = env!("CARGO_PKG_VERSION");
+    if header.lbdem_version != version && !opts.force {
+        return Err(RunError::Resume(format!(
+            "{} was written by lbdem {}, this is lbdem {version}; pass --force to resume it anyway (the results may then differ from an uninterrupted run's)",
+            path.display(),
+            header.lbdem_version
+        )));
+    }
+    let stored = Case::parse(&header.case_toml, header.case_path.as_deref())?;
+    let case = match case {
+        Some(c) => {
+            let changed = case_differences(&stored.source, &c.source);
+            if c.kind() != stored.kind() {
+                return Err(RunError::Resume(format!(
+                    "the checkpoint is of a {} case, the case given is {}",
+                    stored.kind(),
+                    c.kind()
+                )));
+            }
+            if !changed.is_empty() && !opts.force {
+                return Err(RunError::Resume(format!(
+                    "the case differs from the checkpoint's: {}; pass --force to resume with it anyway, or leave the case out to resume the checkpoint's",
+                    changed.join("; ")
+                )));
+            }
+            c.clone()
+        }
+        None => stored,
+    };
+    let loaded = checkpoint::read(&path)?;
+    let out = OutputDir::existing(dir);
+    out.write_case(&case.source)?;
+    execute(&case, opts, &out, Some(loaded))
+}
+
+/// The keys (dotted paths) whose values differ between two case texts, `[checkpoint]`
+/// aside, as `key: old → new`.
+fn case_differences(old: &str, new: &str) -> Vec<String> {
+    fn flatten(prefix: &str, v: &toml::Value, out: &mut Vec<(String, String)>) {
+        match v {
+            toml::Value::Table(t) => {
+                for (k, v) in t {
+                    let key = if prefix.is_empty() {
+                        k.clone()
+                    } else {
+                        format!("{prefix}.{k}")
+                    };
+                    flatten(&key, v, out);
+                }
+            }
+            toml::Value::Array(items) if items.iter().any(|i| i.is_table()) => {
+                for (i, v) in items.iter().enumerate() {
+                    flatten(&format!("{prefix}[{i}]"), v, out);
+                }
+            }
+            other => out.push((prefix.to_string(), other.to_string())),
+        }
+    }
+    let keys = |text: &str| {
+        let mut out = Vec::new();
+        if let Ok(t) = text.parse::<toml::Table>() {
+            flatten("", &toml::Value::Table(t), &mut out);
+        }
+        out.retain(|(k, _)| !(k == "checkpoint" || k.starts_with("checkpoint.")));
+        out.into_iter().collect::<std::collections::BTreeMap<_, _>>()
+    };
+    let (a, b) = (keys(old), keys(new));
+    let mut diff = Vec::new();
+    for (k, v) in &a {
+        match b.get(k) {
+            Some(w) if w == v => {}
+            Some(w) => diff.push(format!("{k}: {v} → {w}")),
+            None => diff.push(format!("{k}: {v} → (left out)")),
+        }
+    }
+    for (k, w) in &b {
+        if !a.contains_key(k) {
+            diff.push(format!("{k}: (left out) → {w}"));
+        }
+    }
+    diff
+}
+
+/// Builds the model (and restores a checkpoint into it), steps it, writes the final
+/// output and the summary.
+fn execute(
+    case: &Case,
+    opts: &RunOptions,
+    out: &OutputDir,
+    resumed: Option<checkpoint::Loaded>,
+) -> Result<RunOutcome, RunError> {
     let pool = thread_pool(opts.threads)?;
     let threads = pool
         .as_ref()
@@ -104,18 +214,90 @@ pub fn run(case: &Case, opts: &RunOptions) -> Result<RunOutcome, RunError> {
         pool: pool.as_ref(),
         stop: &opts.stop,
         progress: &progress,
+        restoring: resumed.is_some(),
     })?;
-    let mut results = ResultsFile::create(
-        &out.file(RESULTS_FILE),
-        case.kind(),
-        &case.source,
-        &model.results_units(),
-    )?;
-    let stats = drive(model.as_mut(), &mut results, &progress, &opts.stop)?;
+    let results_path = out.file(RESULTS_FILE);
+    let (mut results, start, prior) = match resumed {
+        None => (
+            ResultsFile::create(
+                &results_path,
+                case.kind(),
+                &case.source,
+                &model.results_units(),
+            )?,
+            None,
+            None,
+        ),
+        Some(c) => {
+            model.engine_mut().import_state(&c.state)?;
+            model.restore_extra(&c.extra)?;
+            if !c.results.is_empty() {
+                let work = crate::output::working_path(&results_path);
+                crate::output::write_synced(&work, &c.results)?;
+            }
+            (
+                ResultsFile::open_working(&results_path)?,
+                Some(c.position),
+                Some(c.header),
+            )
+        }
+    };
+    let mut saver = Checkpointer {
+        path: out.file(CHECKPOINT_FILE),
+        policy: case.checkpoint.clone(),
+        kind: case.kind(),
+        case_toml: case.source.clone(),
+        case_path: case
+            .path
+            .as_ref()
+            .map(|p| std::path::absolute(p).unwrap_or_else(|_| p.clone())),
+        started,
+        prior_wall: prior.as_ref().map_or(0.0, |h| h.wall_time_s),
+        last: Instant::now(),
+        last_step: model.engine().steps(),
+        sequence: prior.as_ref().map_or(0, |h| h.sequence),
+        enabled: !opts.stop.load(Ordering::Relaxed),
+        written: None,
+    };
+    let driven = drive(
+        model.as_mut(),
+        &mut results,
+        &progress,
+        &opts.stop,
+        Some(&mut saver),
+        start,
+    );
+    let stats = match driven {
+        Ok(s) => s,
+        Err(mut e) => {
+            // What was written stays readable; the last checkpoint, if any, is kept.
+            let _ = results.publish();
+            if let (RunError::Unstable { hint, .. }, Some(step)) = (&mut e, saver.written) {
+                hint.push_str(&format!(
+                    "; the last checkpoint (step {step}) is kept: change the case and continue from it with lbdem run --resume {} CASE --force",
+                    out.path().display()
+                ));
+            }
+            return Err(e);
+        }
+    };
     let mut summary = common_summary(model.as_ref(), &stats);
-    summary.extend(model.finish(&results, &out, &stats)?);
+    summary.extend(model.finish(&results, out, &stats)?);
+    results.close()?;
     summary.insert("threads".into(), json!(threads));
-    summary.insert("wall_time_s".into(), json!(started.elapsed().as_secs_f64()));
+    summary.insert(
+        "wall_time_s".into(),
+        json!(saver.prior_wall + started.elapsed().as_secs_f64()),
+    );
+    if let Some(h) = &prior {
+        summary.insert("resumed_from_step".into(), json!(h.steps));
+    }
+    if stats.interrupted && saver.written.is_some() {
+        summary.insert("checkpoint_step".into(), json!(saver.written));
+    } else if !stats.interrupted {
+        // The run is whole: its checkpoint is of no more use.
+        let _ = std::fs::remove_file(&saver.path);
+    }
     let mut full = Map::new();
     full.insert("kind".into(), json!(case.kind()));
     full.insert("lbdem_version".into(), json!(env!("CARGO_PKG_VERSION")));
@@ -127,30 +309,111 @@ pub fn run(case: &Case, opts: &RunOptions) -> Result<RunOutcome, RunError> {
     })
 }
 
-/// Steps `model` by its schedule: batches of `check_interval` steps (a stop request
-/// ends a batch at once), then the guards, a time-series row (and a snapshot), the
-/// progress, and the steady-state and end tests.
+/// When and where the driver saves checkpoints.
+pub(crate) struct Checkpointer {
+    path: PathBuf,
+    policy: CheckpointSection,
+    kind: &'static str,
+    case_toml: String,
+    case_path: Option<PathBuf>,
+    started: Instant,
+    prior_wall: f64,
+    last: Instant,
+    last_step: u64,
+    sequence: u64,
+    /// False when the run was stopped before stepping (an unfinished preparation is
+    /// not a state to resume).
+    enabled: bool,
+    /// The step of the last checkpoint written by this run.
+    written: Option<u64>,
+}
+
+impl Checkpointer {
+    /// Whether a checkpoint is due at a check at `step`.
+    fn due(&self, step: u64) -> bool {
+        let p = &self.policy;
+        self.enabled
+            && step > self.last_step
+            && (p.every_steps.is_some_and(|n| step - self.last_step >= n)
+                || (p.every_minutes > 0.0
+                    && self.last.elapsed().as_secs_f64() >= 60.0 * p.every_minutes))
+    }
+
+    /// Writes the checkpoint of `model` at `position`, with the results as they are.
+    fn save(
+        &mut self,
+        model: &dyn Model,
+        results: &mut ResultsFile,
+        position: &Position,
+    ) -> Result<(), RunError> {
+        let steps = model.engine().steps();
+        self.sequence += 1;
+        let header = checkpoint::Header {
+            format: checkpoint::FORMAT,
+            lbdem_version: env!("CARGO_PKG_VERSION").into(),
+            kind: self.kind.into(),
+            case_toml: self.case_toml.clone(),
+            case_path: self.case_path.clone(),
+            steps,
+            time_s: model.time(),
+            wall_time_s: self.prior_wall + self.started.elapsed().as_secs_f64(),
+            sequence: self.sequence,
+        };
+        let state = model.engine().export_state();
+        checkpoint::write(
+            &self.path,
+            &header,
+            position,
+            &state,
+            &model.extra_state(),
+            results.flushed()?,
+        )?;
+        results.publish()?;
+        self.last = Instant::now();
+        self.last_step = steps;
+        self.written = Some(steps);
+        Ok(())
+    }
+}
+
+/// Steps `model` by its schedule: batches up to the next check (every
+/// `check_interval` steps from the start; a stop request ends a batch at once), then
+/// the guards, a time-series row (and a snapshot), the progress, a checkpoint when due,
+/// and the steady-state and end tests. `start`: where a resumed run stood.
 pub(crate) fn drive(
     model: &mut dyn Model,
     results: &mut ResultsFile,
     progress: &Progress,
     stop: &AtomicBool,
+    mut saver: Option<&mut Checkpointer>,
+    start: Option<Position>,
 ) -> Result<RunStats, RunError> {
     let schedule = model.schedule();
+    let steps0 = model.engine().steps();
+    let mut pos = start.unwrap_or(Position {
+        origin: steps0,
+        last_check: steps0,
+        last_monitor: None,
+        relative_change: f64::INFINITY,
+        rows: 0,
+    });
     let mut stats = RunStats {
-        steps: model.engine().steps(),
+        steps: steps0,
         converged: false,
         done: false,
         interrupted: false,
-        relative_change: f64::INFINITY,
+        relative_change: pos.relative_change,
         mach: 0.0,
         mlups: 0.0,
     };
     progress.set_length(schedule.max_steps);
-    let mut last: Option<f64> = None;
+    let mut last: Option<f64> = pos.last_monitor;
     let mut stepping = 0.0;
     let mut stepped = 0u64;
-    let mut look = |model: &mut dyn Model, since: u64, stats: &mut RunStats| {
+    let mut look = |model: &mut dyn Model,
+                    results: &mut ResultsFile,
+                    since: u64,
+                    stats: &mut RunStats| {
         model.engine_mut().refresh();
         let sums = model.engine().solver().map(Solver::fluid_sums);
         stats.mach = check(model, sums.as_ref())?;
@@ -179,15 +442,15 @@ pub(crate) fn drive(
         stats.steps = model.engine().steps();
         progress.update(stats.steps, message);
         stats.done = obs.done;
-        Ok::<(), RunError>(())
+        Ok::<(Option<f64>, usize), RunError>((last, results.rows()))
     };
-    if schedule.record_initial {
-        look(model, 0, &mut stats)?;
+    if start.is_none() && schedule.record_initial {
+        let (monitor, rows) = look(model, results, 0, &mut stats)?;
+        (pos.last_monitor, pos.rows) = (monitor, rows as u64);
     }
     while model.engine().steps() < schedule.max_steps {
-        let n = schedule
-            .check_interval
-            .min(schedule.max_steps - model.engine().steps());
+        let next = (pos.last_check + schedule.check_interval).min(schedule.max_steps);
+        let n = next.saturating_sub(model.engine().steps());
         let t0 = Instant::now();
         let before = model.engine().steps();
         for _ in 0..n {
@@ -199,10 +462,28 @@ pub(crate) fn drive(
             model.after_step();
         }
         stepping += t0.elapsed().as_secs_f64();
-        let since = model.engine().steps() - before;
-        stepped += since;
-        look(model, since, &mut stats)?;
-        if stats.interrupted || stats.done {
+        stepped += model.engine().steps() - before;
+        let since = model.engine().steps() - pos.last_check;
+        if stats.interrupted {
+            // The state between two checks; the row of the stop is not part of it.
+            if let Some(s) = saver.as_deref_mut()
+                && s.enabled
+                && s.policy.on_stop
+            {
+                s.save(model, results, &pos)?;
+            }
+            look(model, results, since, &mut stats)?;
+            break;
+        }
+        let (monitor, rows) = look(model, results, since, &mut stats)?;
+        pos = Position {
+            last_check: model.engine().steps(),
+            last_monitor: monitor,
+            relative_change: stats.relative_change,
+            rows: rows as u64,
+            ..pos
+        };
+        if stats.done {
             break;
         }
         if schedule
@@ -211,6 +492,12 @@ pub(crate) fn drive(
         {
             stats.converged = true;
             break;
+        }
+        if model.engine().steps() < schedule.max_steps
+            && let Some(s) = saver.as_deref_mut()
+            && s.due(model.engine().steps())
+        {
+            s.save(model, results, &pos)?;
         }
     }
     progress.finish();

@@ -11,7 +11,7 @@ use lbm::{Solver, SolverState};
 use crate::error::RunError;
 
 /// What a checkpoint of a case holds: its engine's state.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum State {
     /// A fluid's populations, parity and step.
     Fluid(SolverState),

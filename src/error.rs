@@ -84,6 +84,10 @@ pub enum RunError {
     /// An exported state does not fit the case it is imported into.
     #[error("cannot import the state: {0}")]
     State(String),
+    /// A run cannot be resumed from its output directory (no or a broken checkpoint, a
+    /// changed case, another version).
+    #[error("cannot resume: {0}")]
+    Resume(String),
     /// The run was stopped (Ctrl-C or a stop flag) before it could start.
     #[error("stopped {0}")]
     Stopped(String),
@@ -107,6 +111,7 @@ impl RunError {
             RunError::Lbm(_) | RunError::Dem(_) | RunError::Coupling(_) => "Solver",
             RunError::Unstable { .. } => "Unstable",
             RunError::State(_) => "State",
+            RunError::Resume(_) => "Resume",
             RunError::Stopped(_) => "Stopped",
             RunError::Threads { .. } => "Threads",
         }

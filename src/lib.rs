@@ -7,6 +7,7 @@
 
 pub mod analysis;
 pub mod case;
+pub mod checkpoint;
 pub mod driver;
 pub mod engine;
 pub mod error;
@@ -20,7 +21,7 @@ pub mod units;
 pub use case::Case;
 pub use coupling;
 pub use dem;
-pub use driver::{RunOptions, RunOutcome, RunProgress, run};
+pub use driver::{RunOptions, RunOutcome, RunProgress, resume, run};
 pub use engine::State;
 pub use error::{CaseError, RunError};
 pub use lbm;

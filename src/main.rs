@@ -16,17 +16,25 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Run a case file; results go to DIR (default: out/<case name>).
+    /// Run a case file; results go to DIR (default: out/<case name>). With --resume DIR,
+    /// continue the run in DIR from its checkpoint (the case file, if given, must be the
+    /// checkpoint's unless --force).
     Run {
         /// The case file (TOML).
-        case: PathBuf,
+        #[arg(required_unless_present = "resume")]
+        case: Option<PathBuf>,
         /// Output directory.
-        #[arg(long)]
+        #[arg(long, conflicts_with = "resume")]
         out: Option<PathBuf>,
+        /// Continue the run in DIR from its checkpoint.lbdem, bit for bit as if it had
+        /// not stopped.
+        #[arg(long, value_name = "DIR")]
+        resume: Option<PathBuf>,
         /// Worker threads (default: all cores).
         #[arg(long)]
         threads: Option<usize>,
-        /// Overwrite an existing output directory.
+        /// Overwrite an existing output directory; with --resume, resume a checkpoint of
+        /// another version or with a changed case.
         #[arg(long)]
         force: bool,
         /// Print the summary as JSON on stdout when done.
@@ -98,11 +106,12 @@ fn main() -> ExitCode {
         Command::Run {
             case,
             out,
+            resume,
             threads,
             force,
             json,
         } => {
-            let c = match Case::load(&case) {
+            let c = match case.as_deref().map(Case::load).transpose() {
                 Ok(c) => c,
                 Err(e) => return fail(&e),
             };
@@ -110,7 +119,12 @@ fn main() -> ExitCode {
                 eprintln!("error: --threads must be ≥ 1");
                 return ExitCode::FAILURE;
             }
-            let out = out.unwrap_or_else(|| default_out(&case));
+            let out = match (&resume, out, &case) {
+                (Some(dir), _, _) => dir.clone(),
+                (None, Some(out), _) => out,
+                (None, None, Some(case)) => default_out(case),
+                (None, None, None) => return fail(&"give a case file, or --resume DIR"),
+            };
             let opts = RunOptions {
                 threads,
                 force,
@@ -119,11 +133,16 @@ fn main() -> ExitCode {
             let stop = opts.stop.clone();
             let _ = ctrlc::set_handler(move || {
                 eprintln!(
-                    "\ninterrupted: stopping at the next step and writing the results so far"
+                    "\ninterrupted: stopping at the next step, writing a checkpoint and the results so far"
                 );
                 stop.store(true, std::sync::atomic::Ordering::SeqCst);
             });
-            match lbdem::run(&c, &opts) {
+            let outcome = match (&resume, &c) {
+                (Some(_), c) => lbdem::resume(c.as_ref(), &opts),
+                (None, Some(c)) => lbdem::run(c, &opts),
+                (None, None) => return fail(&"give a case file, or --resume DIR"),
+            };
+            match outcome {
                 Ok(outcome) => {
                     if json {
                         println!(

@@ -66,6 +66,7 @@ impl Simulation {
             pool: pool.as_ref(),
             stop,
             progress: &Progress::hidden(),
+            restoring: false,
         })?;
         if stop.load(Ordering::Relaxed) {
             return Err(RunError::Stopped(format!(

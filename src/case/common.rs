@@ -148,6 +148,62 @@ impl LatticeSection {
     }
 }
 
+/// `[checkpoint]`: when a run saves its whole state to `checkpoint.lbdem` in its output
+/// directory, from which `lbdem run --resume DIR` continues it bit for bit. A checkpoint
+/// is taken at a check (a time-series row) once `every_steps` steps or `every_minutes`
+/// of wall time have passed since the last one, and when the run is stopped (Ctrl-C,
+/// SIGTERM) if `on_stop`. Only the newest is kept.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct CheckpointSection {
+    /// Steps of the kind between checkpoints; none by default.
+    pub every_steps: Option<u64>,
+    /// Minutes of wall time between checkpoints; 30 by default, 0 for none.
+    #[serde(default = "default_checkpoint_minutes")]
+    pub every_minutes: f64,
+    /// A checkpoint when the run is stopped; true by default.
+    #[serde(default = "default_true")]
+    pub on_stop: bool,
+}
+
+fn default_checkpoint_minutes() -> f64 {
+    30.0
+}
+fn default_true() -> bool {
+    true
+}
+
+impl Default for CheckpointSection {
+    fn default() -> Self {
+        Self {
+            every_steps: None,
+            every_minutes: default_checkpoint_minutes(),
+            on_stop: true,
+        }
+    }
+}
+
+impl CheckpointSection {
+    /// Refuses a zero step interval and a negative or non-finite wall-time one.
+    pub(crate) fn validate(&self, ctx: &Context) -> Result<(), CaseError> {
+        if self.every_steps == Some(0) {
+            return Err(ctx.invalid(
+                "checkpoint.every_steps",
+                "0".into(),
+                "must be at least 1 (leave it out for no step interval)".into(),
+            ));
+        }
+        if !(self.every_minutes.is_finite() && self.every_minutes >= 0.0) {
+            return Err(ctx.invalid(
+                "checkpoint.every_minutes",
+                self.every_minutes.to_string(),
+                "must be a finite number of minutes ≥ 0 (0: none by wall time)".into(),
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// `[run]`: how long and how often.
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]

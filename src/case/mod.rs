@@ -27,7 +27,7 @@ pub use crate::kinds::settling_sphere::{
     SphereSection, schiller_naumann_speed,
 };
 pub use common::{
-    CollisionName, Derived, DerivedEntry, FluidSection, LatticeSection, RunSection,
+    CheckpointSection, CollisionName, Derived, DerivedEntry, FluidSection, LatticeSection, RunSection,
     available_memory_bytes, estimated_memory_bytes,
 };
 pub(crate) use common::{
@@ -63,6 +63,15 @@ pub struct Case {
     /// Built from a table ([`Case::from_table`]), not written by the user: errors name
     /// key paths but no lines of the generated text.
     pub(crate) generated: bool,
+    /// `[checkpoint]`: when a run of it saves its state.
+    pub checkpoint: CheckpointSection,
+}
+
+/// The keys every kind has, read apart from the kind's schema (which lists them too).
+#[derive(serde::Deserialize)]
+struct CommonKeys {
+    #[serde(default)]
+    checkpoint: CheckpointSection,
 }
 
 impl Case {
@@ -106,11 +115,15 @@ impl Case {
         let Some(registration) = REGISTRY.iter().find(|r| r.name == kind) else {
             return Err(ctx.invalid("kind", format!("\"{kind}\""), kinds_reason()));
         };
+        let kind = registration.parse(&ctx)?;
+        let common: CommonKeys = ctx.deserialize()?;
+        common.checkpoint.validate(&ctx)?;
         Ok(Self {
             path: path.map(Path::to_path_buf),
             source: source.to_string(),
-            kind: registration.parse(&ctx)?,
+            kind,
             generated: ctx.generated,
+            checkpoint: common.checkpoint,
         })
     }
 

@@ -56,6 +56,9 @@ pub struct ChannelCase {
     /// Run control.
     #[serde(default)]
     pub run: RunSection,
+    /// When the run saves its state (`[checkpoint]`, read by [`crate::Case`]).
+    #[serde(default)]
+    pub checkpoint: crate::case::CheckpointSection,
 }
 
 /// Everything a channel run needs, derived from the case.

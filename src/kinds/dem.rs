@@ -165,6 +165,9 @@ pub struct DemCase {
     pub walls: Vec<WallEntry>,
     /// Duration and output.
     pub run: DemRunSection,
+    /// When the run saves its state (`[checkpoint]`, read by [`crate::Case`]).
+    #[serde(default)]
+    pub checkpoint: crate::case::CheckpointSection,
 }
 
 impl DemCase {

@@ -78,6 +78,9 @@ pub struct FixedSphereDragCase {
     /// Run control (steady state of the drag).
     #[serde(default)]
     pub run: RunSection,
+    /// When the run saves its state (`[checkpoint]`, read by [`crate::Case`]).
+    #[serde(default)]
+    pub checkpoint: crate::case::CheckpointSection,
 }
 
 /// Derived parameters of a fixed-sphere case.

@@ -96,6 +96,10 @@ pub struct Build<'a> {
     pub stop: &'a AtomicBool,
     /// Where a long construction reports its progress.
     pub progress: &'a Progress,
+    /// A checkpoint's state will be imported into the model (a resumed run): a long
+    /// construction (a sample's preparation) may be skipped, as long as the engine
+    /// built has the case's shape (lattice, materials, walls).
+    pub restoring: bool,
 }
 
 /// A built case: an engine and the run hooks of its kind.
@@ -124,6 +128,16 @@ pub trait Model: Send + Sync {
     /// Called by the run driver after every step (a cheap per-step record, e.g. a
     /// flux to integrate); nothing by default.
     fn after_step(&mut self) {}
+    /// What the model holds beyond its engine's state and the case that a run's next
+    /// steps and rows depend on (records accumulated row by row), for a checkpoint;
+    /// nothing by default.
+    fn extra_state(&self) -> Vec<u8> {
+        Vec::new()
+    }
+    /// Restores [`Model::extra_state`] (after the engine's state was imported).
+    fn restore_extra(&mut self, _bytes: &[u8]) -> Result<(), RunError> {
+        Ok(())
+    }
     /// Writes a snapshot at a check (only where [`Schedule::snapshots`]).
     fn snapshot(&self, _results: &ResultsFile) -> Result<(), RunError> {
         Ok(())

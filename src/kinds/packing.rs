@@ -149,6 +149,9 @@ pub struct PackingCase {
     pub compaction: CompactionSection,
     /// Bonds (none when absent).
     pub bonds: Option<BondsSection>,
+    /// When the run saves its state (`[checkpoint]`, read by [`crate::Case`]).
+    #[serde(default)]
+    pub checkpoint: crate::case::CheckpointSection,
 }
 
 impl PackingCase {

@@ -66,6 +66,9 @@ pub struct PermeabilityCase {
     /// Run control; `run.force_lattice` defaults to 1e-5.
     #[serde(default)]
     pub run: RunSection,
+    /// When the run saves its state (`[checkpoint]`, read by [`crate::Case`]).
+    #[serde(default)]
+    pub checkpoint: crate::case::CheckpointSection,
 }
 
 /// Everything a permeability run needs, derived from the case.
@@ -380,6 +383,13 @@ impl Model for PermeabilityModel {
     }
     fn schedule(&self) -> Schedule {
         Schedule::steady(&self.case.run)
+    }
+    fn extra_state(&self) -> Vec<u8> {
+        crate::checkpoint::encode(&self.last)
+    }
+    fn restore_extra(&mut self, bytes: &[u8]) -> Result<(), RunError> {
+        self.last = crate::checkpoint::decode(bytes)?;
+        Ok(())
     }
     fn observe(&mut self, sums: Option<&lbm::FluidSums>, _: u64) -> Result<Observation, RunError> {
         let sums = sums.expect("a fluid");

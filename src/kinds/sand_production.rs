@@ -498,6 +498,9 @@ pub struct SandProductionCase {
     pub coupling: CouplingSection,
     /// Run control.
     pub run: SandRun,
+    /// When the run saves its state (`[checkpoint]`, read by [`crate::Case`]).
+    #[serde(default)]
+    pub checkpoint: crate::case::CheckpointSection,
 }
 
 fn d_bonds() -> BondsSection {
@@ -1119,6 +1122,8 @@ impl SandProductionCase {
         let c = &self.confinement;
         let hole_centre = Vec3::new(len, 0.5 * w, 0.5 * w);
         let r_hole = 0.5 * self.domain.outlet_diameter;
+        // A resumed run imports the prepared sample: generate it, but no compaction.
+        let max_steps = if env.restoring { 0 } else { c.max_steps };
         let spec = dem::PackingSpec {
             count: s.count,
             radii: self.grains.radii(),
@@ -1137,7 +1142,7 @@ impl SandProductionCase {
             volume_tolerance: 1e-5,
             kinetic_tolerance: 1e-3,
             dt_fraction: c.dt_fraction,
-            max_steps: c.max_steps,
+            max_steps,
             bonds: None,
         };
         env.progress.set_length(3 * c.max_steps);
@@ -1167,6 +1172,9 @@ impl SandProductionCase {
         .into_iter()
         .enumerate()
         {
+            if env.restoring {
+                break;
+            }
             if k == 1 {
                 bonds = sys.bond_touching(&self.bond_params(), gap);
             }
@@ -1211,7 +1219,7 @@ impl SandProductionCase {
             "sample_length_m".into(),
             json!(len - sys.walls[UPSTREAM].point.x),
         );
-        if !settled {
+        if !settled && !env.restoring {
             eprintln!(
                 "warning: the sample did not settle at confinement.stress within confinement.max_steps = {} (stress within {}); the run goes on from it as it is",
                 c.max_steps, c.tolerance
@@ -1225,7 +1233,7 @@ impl SandProductionCase {
 }
 
 /// What a run accumulates between rows.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 struct Track {
     /// Produced mass at the earlier rows, `(time, mass)`, for the rate and the window.
     history: Vec<(f64, f64)>,
@@ -1540,6 +1548,24 @@ impl Model for SandModel {
             ),
             done,
         })
+    }
+
+    /// The track, the initial mass, the sub-steps and the preparation's figures (a
+    /// resumed run does not prepare the sample again).
+    fn extra_state(&self) -> Vec<u8> {
+        let prepared = serde_json::to_string(&self.prepared).expect("a JSON map serialises");
+        crate::checkpoint::encode(&(&self.track, self.initial_mass, self.substeps, prepared))
+    }
+    fn restore_extra(&mut self, bytes: &[u8]) -> Result<(), RunError> {
+        let (track, initial_mass, substeps, prepared): (Track, f64, u32, String) =
+            crate::checkpoint::decode(bytes)?;
+        self.track = track;
+        self.initial_mass = initial_mass;
+        self.substeps = substeps;
+        self.sys.substeps = substeps;
+        self.prepared = serde_json::from_str(&prepared)
+            .map_err(|e| RunError::State(format!("the preparation's figures: {e}")))?;
+        Ok(())
     }
 
     /// Integrates the flow through the first and the last fluid layers (two node planes

@@ -130,6 +130,9 @@ pub struct SettlingSphereCase {
     /// Run control.
     #[serde(default)]
     pub run: SettlingRun,
+    /// When the run saves its state (`[checkpoint]`, read by [`crate::Case`]).
+    #[serde(default)]
+    pub checkpoint: crate::case::CheckpointSection,
 }
 
 /// Everything a settling run needs, derived from the case.
@@ -433,7 +436,7 @@ impl Kind for SettlingSphereCase {
 }
 
 /// What a settling run accumulates between checks.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, serde::Serialize, serde::Deserialize)]
 struct Track {
     max_speed: f64,
     drag: f64,
@@ -522,6 +525,13 @@ impl Model for SettlingModel {
             record_initial: false,
             snapshots: false,
         }
+    }
+    fn extra_state(&self) -> Vec<u8> {
+        crate::checkpoint::encode(&self.track)
+    }
+    fn restore_extra(&mut self, bytes: &[u8]) -> Result<(), RunError> {
+        self.track = crate::checkpoint::decode(bytes)?;
+        Ok(())
     }
     fn observe(&mut self, _: Option<&lbm::FluidSums>, _: u64) -> Result<Observation, RunError> {
         let case = &self.case;

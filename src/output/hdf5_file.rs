@@ -1,11 +1,17 @@
 //! `results.h5`, written incrementally: every time-series row is appended to resizable
-//! datasets and the file is flushed, so an interrupted run leaves a readable file.
+//! datasets of a working copy (`results.h5.part`), and the working copy is published
+//! as `results.h5` — copied to a temporary sibling, synced and renamed into place — at
+//! most every [`PUBLISH_INTERVAL`] and at the end (by a rename). A reader, or a run
+//! killed at any moment, therefore finds a whole `results.h5`: the end's, or one of at
+//! most a few seconds before. HDF5 has no journal, so a file being written in place can
+//! be left unreadable by a kill; the working copy may be, the published one is not.
 
 use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
 
 use hdf5::types::VarLenUnicode;
 
-use super::{io_err, to_c_order};
+use super::{io_err, to_c_order, working_path};
 use crate::error::RunError;
 use crate::units::Units;
 
@@ -19,28 +25,40 @@ pub enum Column<'a> {
     U8(&'a str, &'a [u8]),
 }
 
+/// The longest a published `results.h5` lags behind the working copy while rows are
+/// appended.
+pub const PUBLISH_INTERVAL: Duration = Duration::from_secs(2);
+
 /// An open results file.
 pub struct ResultsFile {
     file: hdf5::File,
+    /// The working copy.
     path: PathBuf,
+    /// Where it is published.
+    published: PathBuf,
+    last_publish: Option<Instant>,
     series: Vec<(String, hdf5::Dataset)>,
     time: Option<hdf5::Dataset>,
     rows: usize,
 }
 
 impl ResultsFile {
-    /// Creates the file with its root attributes and `/units`.
+    /// Creates the file with its root attributes and `/units` (its working copy, then
+    /// publishes it at `path`).
     pub fn create(
         path: &Path,
         kind: &str,
         case_toml: &str,
         units: &Units,
     ) -> Result<Self, RunError> {
-        let e = |err: hdf5::Error| io_err(path, err);
-        let file = hdf5::File::create(path).map_err(e)?;
-        let this = Self {
+        let work = working_path(path);
+        let e = |err: hdf5::Error| io_err(&work, err);
+        let file = hdf5::File::create(&work).map_err(e)?;
+        let mut this = Self {
             file,
-            path: path.to_path_buf(),
+            path: work.clone(),
+            published: path.to_path_buf(),
+            last_publish: None,
             series: Vec::new(),
             time: None,
             rows: 0,
@@ -60,8 +78,86 @@ impl ResultsFile {
                 .map_err(e)?;
         }
         this.file.create_group("timeseries").map_err(e)?;
-        this.file.flush().map_err(e)?;
+        this.publish()?;
         Ok(this)
+    }
+
+    /// Reopens the working copy of the results file published at `path` (written by
+    /// the caller, e.g. from a checkpoint) to append to it.
+    pub fn open_working(path: &Path) -> Result<Self, RunError> {
+        let work = working_path(path);
+        let e = |err: hdf5::Error| io_err(&work, err);
+        let file = hdf5::File::open_rw(&work).map_err(e)?;
+        let time = file.dataset("timeseries/time_s").ok();
+        let rows = time.as_ref().map_or(0, |d| d.size());
+        Ok(Self {
+            file,
+            path: work,
+            published: path.to_path_buf(),
+            last_publish: None,
+            series: Vec::new(),
+            time,
+            rows,
+        })
+    }
+
+    /// Time-series rows written.
+    pub fn rows(&self) -> usize {
+        self.rows
+    }
+
+    /// The working copy, flushed: what a checkpoint embeds.
+    pub fn flushed(&self) -> Result<Option<&Path>, RunError> {
+        self.file.flush().map_err(|err| io_err(&self.path, err))?;
+        Ok(Some(&self.path))
+    }
+
+    /// Publishes the working copy now: flushed, copied to a temporary sibling of the
+    /// published file, synced, renamed over it.
+    pub fn publish(&mut self) -> Result<(), RunError> {
+        self.file.flush().map_err(|err| io_err(&self.path, err))?;
+        let work = self.path.clone();
+        let tmp = self.published.with_extension("h5.tmp");
+        std::fs::copy(&work, &tmp).map_err(|err| io_err(&tmp, err))?;
+        std::fs::File::open(&tmp)
+            .and_then(|f| f.sync_all())
+            .map_err(|err| io_err(&tmp, err))?;
+        std::fs::rename(&tmp, &self.published).map_err(|err| io_err(&self.published, err))?;
+        crate::checkpoint::sync_dir(&self.published);
+        self.last_publish = Some(Instant::now());
+        Ok(())
+    }
+
+    /// Publishes when the last publication is older than [`PUBLISH_INTERVAL`].
+    pub fn publish_due(&mut self) -> Result<(), RunError> {
+        if self
+            .last_publish
+            .is_none_or(|t| t.elapsed() >= PUBLISH_INTERVAL)
+        {
+            self.publish()?;
+        }
+        Ok(())
+    }
+
+    /// Closes the file and renames the working copy over the published one.
+    pub fn close(self) -> Result<(), RunError> {
+        let Self {
+            file,
+            path,
+            published,
+            series,
+            time,
+            ..
+        } = self;
+        file.flush().map_err(|err| io_err(&path, err))?;
+        drop((series, time));
+        drop(file);
+        std::fs::File::open(&path)
+            .and_then(|f| f.sync_all())
+            .map_err(|err| io_err(&path, err))?;
+        std::fs::rename(&path, &published).map_err(|err| io_err(&published, err))?;
+        crate::checkpoint::sync_dir(&published);
+        Ok(())
     }
 
     fn string_attr(&self, name: &str, value: &str) -> Result<(), RunError> {
@@ -76,12 +172,16 @@ impl ResultsFile {
     }
 
     /// Appends one row: `time_s` and one value per named series (the same names, in
-    /// the same order, at every call), then flushes.
+    /// the same order, at every call), then flushes (and publishes when due).
     pub fn append(&mut self, time_s: f64, values: &[(&str, f64)]) -> Result<(), RunError> {
         let e = |err: hdf5::Error| io_err(&self.path, err);
-        if self.time.is_none() {
+        if self.time.is_none() || (self.series.is_empty() && !values.is_empty()) {
+            // The series of a new file, or those of a reopened one (by name).
             let g = self.file.group("timeseries").map_err(e)?;
-            let make = |name: &str| g.new_dataset::<f64>().chunk(256).shape(0..).create(name);
+            let make = |name: &str| match g.dataset(name) {
+                Ok(d) => Ok(d),
+                Err(_) => g.new_dataset::<f64>().chunk(256).shape(0..).create(name),
+            };
             self.time = Some(make("time_s").map_err(e)?);
             for (name, _) in values {
                 self.series.push((name.to_string(), make(name).map_err(e)?));
@@ -103,7 +203,8 @@ impl ResultsFile {
             write(ds, *v).map_err(e)?;
         }
         self.rows = n;
-        self.file.flush().map_err(e)
+        self.file.flush().map_err(e)?;
+        self.publish_due()
     }
 
     /// Writes (or replaces) the final fluid state: `velocity` (m/s) and `density`

@@ -15,6 +15,13 @@ mod no_hdf5;
 #[cfg(not(feature = "hdf5"))]
 pub use no_hdf5::{Column, ResultsFile};
 
+/// The working copy of the results file published at `path` (`results.h5.part`).
+pub fn working_path(path: &Path) -> PathBuf {
+    let mut name = path.file_name().unwrap_or_default().to_os_string();
+    name.push(".part");
+    path.with_file_name(name)
+}
+
 use std::path::{Path, PathBuf};
 
 use serde_json::{Map, Value};
@@ -44,7 +51,14 @@ impl OutputDir {
             if !force {
                 return Err(RunError::OutputExists(dir.to_path_buf()));
             }
-            for f in [CASE_FILE, RESULTS_FILE, SUMMARY_FILE] {
+            let stale = [
+                CASE_FILE,
+                RESULTS_FILE,
+                SUMMARY_FILE,
+                &format!("{RESULTS_FILE}.part"),
+                crate::checkpoint::CHECKPOINT_FILE,
+            ];
+            for f in stale {
                 let p = dir.join(f);
                 if p.exists() {
                     std::fs::remove_file(&p).map_err(|e| io_err(&p, e))?;
@@ -55,6 +69,13 @@ impl OutputDir {
         Ok(Self {
             dir: dir.to_path_buf(),
         })
+    }
+
+    /// An existing run's directory (a resumed run's), as it is.
+    pub fn existing(dir: &Path) -> Self {
+        Self {
+            dir: dir.to_path_buf(),
+        }
     }
 
     /// The directory.
@@ -85,6 +106,17 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), RunError> {
     let tmp = path.with_extension("tmp");
     std::fs::write(&tmp, bytes).map_err(|e| io_err(&tmp, e))?;
     std::fs::rename(&tmp, path).map_err(|e| io_err(path, e))
+}
+
+/// Writes `bytes` to `path` and syncs it.
+pub(crate) fn write_synced(path: &Path, bytes: &[u8]) -> Result<(), RunError> {
+    use std::io::Write as _;
+    std::fs::File::create(path)
+        .and_then(|mut f| {
+            f.write_all(bytes)?;
+            f.sync_all()
+        })
+        .map_err(|e| io_err(path, e))
 }
 
 pub(crate) fn io_err(path: &Path, e: impl std::fmt::Display) -> RunError {

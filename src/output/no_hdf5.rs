@@ -27,6 +27,26 @@ impl ResultsFile {
         );
         Ok(Self)
     }
+    /// Nothing to reopen.
+    pub fn open_working(_path: &Path) -> Result<Self, RunError> {
+        Ok(Self)
+    }
+    /// None written.
+    pub fn rows(&self) -> usize {
+        0
+    }
+    /// No file to embed in a checkpoint.
+    pub fn flushed(&self) -> Result<Option<&Path>, RunError> {
+        Ok(None)
+    }
+    /// No-op.
+    pub fn publish(&mut self) -> Result<(), RunError> {
+        Ok(())
+    }
+    /// No-op.
+    pub fn close(self) -> Result<(), RunError> {
+        Ok(())
+    }
     /// No-op.
     pub fn append(&mut self, _t: f64, _v: &[(&str, f64)]) -> Result<(), RunError> {
         Ok(())

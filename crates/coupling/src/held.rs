@@ -29,7 +29,7 @@ pub struct HeldSystem {
 
 /// The state of a [`HeldSystem`]: the fluid's and the last force and torque (the
 /// particles and their cells are rebuilt from the case).
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct HeldState {
     /// The fluid.
     pub lbm: SolverState,

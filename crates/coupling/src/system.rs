@@ -40,7 +40,7 @@ pub enum CouplingError {
 /// The state of a [`CoupledSystem`] ([`CoupledSystem::export_state`]): the fluid's, the
 /// particles', and the hydrodynamic force and torque of the last step (the coupler's
 /// cells are rebuilt from the particles at every step).
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct CoupledState {
     /// The fluid.
     pub lbm: SolverState,

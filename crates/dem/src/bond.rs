@@ -51,7 +51,7 @@ impl BondParams {
 }
 
 /// One bond between two particles (by id).
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Bond {
     /// First particle id.
     pub i: u64,
@@ -82,7 +82,7 @@ pub struct Bond {
 }
 
 /// How a bond failed.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum BreakMode {
     /// Tensile normal force reached `σ_max S_c`.
     Tension,
@@ -91,7 +91,7 @@ pub enum BreakMode {
 }
 
 /// A bond failure.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct BreakRecord {
     /// Simulated time (s).
     pub time: Real,

@@ -3,7 +3,7 @@
 use crate::math::Real;
 
 /// An elastic, frictional material (SI).
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Material {
     /// Density ρ_s (kg/m³).
     pub density: Real,

@@ -9,7 +9,8 @@ use std::collections::HashMap;
 use crate::math::{Real, Vec3};
 
 /// The particles of a DEM system.
-#[derive(Clone, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(try_from = "Stored")]
 pub struct Particles {
     /// Stable id of each particle.
     pub id: Vec<u64>,
@@ -37,8 +38,74 @@ pub struct Particles {
     pub external_torque: Vec<Vec3>,
     /// Particles whose motion is frozen (position and velocity held), e.g. fixed spheres.
     pub fixed: Vec<bool>,
+    #[serde(skip)]
     index: HashMap<u64, usize>,
     next: u64,
+}
+
+/// [`Particles`] as stored (a checkpoint): the arrays and the id counter; the index by
+/// id is rebuilt, and arrays of unequal lengths are refused.
+#[derive(serde::Deserialize)]
+struct Stored {
+    id: Vec<u64>,
+    position: Vec<Vec3>,
+    velocity: Vec<Vec3>,
+    angular_velocity: Vec<Vec3>,
+    radius: Vec<Real>,
+    mass: Vec<Real>,
+    inertia: Vec<Real>,
+    material: Vec<u16>,
+    force: Vec<Vec3>,
+    torque: Vec<Vec3>,
+    external_force: Vec<Vec3>,
+    external_torque: Vec<Vec3>,
+    fixed: Vec<bool>,
+    next: u64,
+}
+
+impl TryFrom<Stored> for Particles {
+    type Error = String;
+    fn try_from(s: Stored) -> Result<Self, String> {
+        let n = s.id.len();
+        let lengths = [
+            s.position.len(),
+            s.velocity.len(),
+            s.angular_velocity.len(),
+            s.radius.len(),
+            s.mass.len(),
+            s.inertia.len(),
+            s.material.len(),
+            s.force.len(),
+            s.torque.len(),
+            s.external_force.len(),
+            s.external_torque.len(),
+            s.fixed.len(),
+        ];
+        if lengths.iter().any(|&l| l != n) {
+            return Err(format!("particle arrays of unequal lengths ({n} ids, {lengths:?})"));
+        }
+        let index: HashMap<u64, usize> = s.id.iter().enumerate().map(|(i, &id)| (id, i)).collect();
+        if index.len() != n || s.id.iter().any(|&id| id >= s.next) {
+            return Err("particle ids repeated or not below the id counter".into());
+        }
+        Ok(Self {
+            id: s.id,
+            position: s.position,
+            velocity: s.velocity,
+            angular_velocity: s.angular_velocity,
+            radius: s.radius,
+            mass: s.mass,
+            inertia: s.inertia,
+            material: s.material,
+            force: s.force,
+            torque: s.torque,
+            external_force: s.external_force,
+            external_torque: s.external_torque,
+            fixed: s.fixed,
+            index,
+            next: s.next,
+        })
+    }
 }
 
 impl Particles {

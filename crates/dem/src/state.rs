@@ -19,7 +19,7 @@ use crate::system::{DemParams, DemSystem, RemovalRecord};
 use crate::wall::Wall;
 
 /// The state of a [`DemSystem`] ([`DemSystem::export_state`]).
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct DemState {
     /// The particles, in their current order, with the next id to give.
     pub particles: Particles,

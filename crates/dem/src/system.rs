@@ -18,7 +18,7 @@ use crate::particles::Particles;
 use crate::wall::Wall;
 
 /// Parameters of a DEM system (SI).
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct DemParams {
     /// Time step Δt (s).
     pub dt: Real,
@@ -50,7 +50,7 @@ impl Default for DemParams {
 }
 
 /// A particle that left through a hole.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct RemovalRecord {
     /// Simulated time (s).
     pub time: Real,

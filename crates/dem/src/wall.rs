@@ -6,7 +6,7 @@ use crate::math::{Real, Vec3};
 /// PFC-style servo: the wall moves along its normal with
 /// `v = G (σ_target − σ_measured)`, `G = relaxation · A / (Σ k Δt)` from the wall's
 /// current contact stiffness, capped at `max_speed`.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Servo {
     /// Target compressive normal stress (Pa).
     pub target_stress: Real,
@@ -31,7 +31,7 @@ impl Servo {
 }
 
 /// An infinite plane that touches spheres by Hertz contact with `R* = r`.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Wall {
     /// A point of the plane (m).
     pub point: Vec3,

@@ -91,7 +91,7 @@ pub struct FluidSums {
 /// does not: the populations as stored, the parity of the AA pattern and the step count.
 /// [`Solver::export_state`] and [`Solver::import_state`] round-trip it bit for bit (the
 /// base of checkpoints, docs/architecture.md).
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SolverState {
     /// Time steps done.
     pub step: u64,
