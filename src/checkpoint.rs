@@ -198,6 +198,12 @@ pub fn read_header(path: &Path) -> Result<Header, RunError> {
     read_header_from(path, &mut r, len)
 }
 
+/// Reads the whole checkpoint at `path` (everything decodes, nothing is missing) and
+/// returns its header.
+pub fn verify(path: &Path) -> Result<Header, RunError> {
+    read(path).map(|c| c.header)
+}
+
 /// The whole checkpoint at `path`.
 pub(crate) fn read(path: &Path) -> Result<Loaded, RunError> {
     let (mut r, len) = open(path)?;

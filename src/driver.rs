@@ -37,6 +37,10 @@ pub struct RunOptions {
     /// Where the run reports its progress for another thread to show (e.g. a notebook
     /// progress bar); independent of `progress`.
     pub watch: Option<Arc<RunProgress>>,
+    /// Stop as `stop` would once the engine has done this many steps (a run in chunks
+    /// of a wall-time budget, or a test of the checkpoints): the run ends interrupted,
+    /// with its checkpoint.
+    pub stop_at_step: Option<u64>,
 }
 
 /// A run's progress as another thread sees it: steps done of the run's step budget.
@@ -58,6 +62,7 @@ impl RunOptions {
             progress: true,
             stop: Arc::default(),
             watch: None,
+            stop_at_step: None,
         }
     }
 }
@@ -264,6 +269,7 @@ fn execute(
         &mut results,
         &progress,
         &opts.stop,
+        opts.stop_at_step,
         Some(&mut saver),
         start,
     );
@@ -385,6 +391,7 @@ pub(crate) fn drive(
     results: &mut ResultsFile,
     progress: &Progress,
     stop: &AtomicBool,
+    stop_at: Option<u64>,
     mut saver: Option<&mut Checkpointer>,
     start: Option<Position>,
 ) -> Result<RunStats, RunError> {
@@ -454,7 +461,9 @@ pub(crate) fn drive(
         let t0 = Instant::now();
         let before = model.engine().steps();
         for _ in 0..n {
-            if stop.load(Ordering::Relaxed) {
+            if stop.load(Ordering::Relaxed)
+                || stop_at.is_some_and(|s| model.engine().steps() >= s)
+            {
                 stats.interrupted = true;
                 break;
             }

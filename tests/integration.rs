@@ -49,6 +49,7 @@ pub fn run_summary(case: &lbdem::Case) -> serde_json::Map<String, serde_json::Va
 }
 
 mod cases {
+    mod checkpoint;
     mod cli;
     mod errors;
     mod examples;

@@ -13,7 +13,8 @@ Errors: :class:`LbdemError`, with :class:`CaseError` (a bad case or parameter; t
 message names the key and the fix) and :class:`SolverError` (a failed run), whose
 subclasses say why: :class:`UnstableError` (the state left the model's range; the step,
 the place and the keys to change), :class:`OutputError` and :class:`OutputExistsError`,
-:class:`StateError` (an exported state that does not fit) and :class:`StoppedError`.
+:class:`StateError` (an exported state that does not fit) and :class:`StoppedError`;
+:class:`ResumeError` (a run that cannot be resumed from its checkpoint).
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ from ._lbdem import (
     LbdemError,
     OutputError,
     OutputExistsError,
+    ResumeError,
     SolverError,
     StateError,
     StoppedError,
@@ -53,6 +55,7 @@ __all__ = [
     "OutputError",
     "OutputExistsError",
     "StateError",
+    "ResumeError",
     "StoppedError",
     "network_metrics",
     "permeability",
@@ -125,22 +128,33 @@ def _plain(v: Any) -> Any:
 
 
 def run(
-    case: Union[Case, PathLike, Mapping[str, Any]],
+    case: Union[Case, PathLike, Mapping[str, Any], None],
     out: PathLike,
     threads: Optional[int] = None,
     progress: bool = True,
     force: bool = False,
+    resume: bool = False,
 ) -> Results:
     """Runs `case` into the folder `out` (refused if it exists, unless `force`) with
     the GIL released, and returns its :class:`Results`. With `progress`, a progress
     bar is drawn on a terminal (by the Rust core, on stderr) or in a Jupyter notebook
     (tqdm's notebook bar when tqdm is installed, else a text line). Ctrl-C stops the
-    run cleanly, with the results so far written, and raises ``KeyboardInterrupt``."""
-    case = _as_case(case)
+    run cleanly, with the results so far and a checkpoint written, and raises
+    ``KeyboardInterrupt``.
+
+    With `resume`, continues the run in `out` from its checkpoint
+    (``out/checkpoint.lbdem``), bit for bit as if it had not stopped; `case` may be
+    ``None`` (the checkpoint's case) or must be the checkpoint's case, and a changed
+    case or a checkpoint of another version raises :class:`ResumeError` unless
+    `force`."""
+    inner = None if case is None else _as_case(case)._inner
+    if inner is None and not resume:
+        raise CaseError("a case is needed (or resume=True to continue the run in out)")
     bar = _NotebookBar() if progress and _in_notebook() else None
     try:
-        text = _lbdem.run(case._inner, os.fspath(out), threads, force,
-                          progress and bar is None, None if bar is None else bar.update)
+        text = _lbdem.run(inner, os.fspath(out), threads, force,
+                          progress and bar is None, None if bar is None else bar.update,
+                          resume)
     finally:
         if bar is not None:
             bar.close()

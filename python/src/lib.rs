@@ -56,6 +56,12 @@ create_exception!(
 );
 create_exception!(
     _lbdem,
+    ResumeError,
+    LbdemError,
+    "A run cannot be resumed: no or a broken checkpoint, a changed case or another version (force=True resumes anyway)."
+);
+create_exception!(
+    _lbdem,
     StoppedError,
     SolverError,
     "Stopped (Ctrl-C) before the work was done."
@@ -76,6 +82,7 @@ fn run_err(e: lbdem::RunError) -> PyErr {
         E::Output { .. } => OutputError::new_err(msg),
         E::State(_) => StateError::new_err(msg),
         E::Stopped(_) => StoppedError::new_err(msg),
+        E::Resume(_) => ResumeError::new_err(msg),
         E::Lbm(_) | E::Dem(_) | E::Coupling(_) | E::Threads { .. } => SolverError::new_err(msg),
     }
 }
@@ -158,15 +165,16 @@ impl PyCase {
 /// called from the calling thread whenever the run's progress moves (for a notebook
 /// progress bar); `progress` draws the terminal bar.
 #[pyfunction]
-#[pyo3(signature = (case, out, threads=None, force=false, progress=true, callback=None))]
+#[pyo3(signature = (case, out, threads=None, force=false, progress=true, callback=None, resume=false))]
 fn run(
     py: Python<'_>,
-    case: &PyCase,
+    case: Option<&PyCase>,
     out: std::path::PathBuf,
     threads: Option<usize>,
     force: bool,
     progress: bool,
     callback: Option<Py<PyAny>>,
+    resume: bool,
 ) -> PyResult<String> {
     let stop = Arc::new(AtomicBool::new(false));
     let watch = Arc::new(lbdem::RunProgress::default());
@@ -178,7 +186,7 @@ fn run(
         watch: Some(watch.clone()),
         ..lbdem::RunOptions::new(out)
     };
-    let job = case.case.clone();
+    let job = case.map(|c| c.case.clone());
     let mut shown = (u64::MAX, u64::MAX);
     let mut report = |py: Python<'_>| -> PyResult<()> {
         let now = (
@@ -193,8 +201,9 @@ fn run(
         }
         Ok(())
     };
-    let result = interruptible(py, &stop, "the run", &mut report, move || {
-        lbdem::run(&job, &opts)
+    let result = interruptible(py, &stop, "the run", &mut report, move || match job {
+        Some(c) if !resume => lbdem::run(&c, &opts),
+        c => lbdem::resume(c.as_ref(), &opts),
     })?;
     report(py)?;
     match result {
@@ -584,6 +593,7 @@ fn _lbdem(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("OutputExistsError", py.get_type::<OutputExistsError>())?;
     m.add("StateError", py.get_type::<StateError>())?;
     m.add("StoppedError", py.get_type::<StoppedError>())?;
+    m.add("ResumeError", py.get_type::<ResumeError>())?;
     m.add("KINDS", lbdem::case::kinds())?;
     Ok(())
 }

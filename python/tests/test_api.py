@@ -210,3 +210,39 @@ def test_a_rigid_wall_from_a_dict_gives_the_hertz_impact(tmp_path):
     assert abs(ts["max_overlap_m"].max() / delta - 1.0) < 0.01
     with h5py.File(tmp_path / "impact" / "results.h5") as f:
         assert np.isnan(f["walls/area_m2"][0]) and np.isnan(f["walls/stress"][0])
+
+
+def test_a_stopped_run_resumes_bit_for_bit(tmp_path, lbdem_binary):
+    """SIGTERM a CLI run, resume it from Python: the run that was not stopped, bit for bit;
+    a changed case raises ResumeError unless force."""
+    import signal
+    import time
+
+    text = (SMALL.replace("dx = 1.0e-5", "dx = 4.0e-6").replace("cell_size = 1.6e-4", "cell_size = 2.0e-4")
+            .replace("max_steps = 300", "max_steps = 600").replace("check_interval = 50", "check_interval = 20")
+            + "tolerance = 1e-30\nforce_lattice = 2e-6\n")
+    case = lbdem.Case.from_str(text)
+    whole = lbdem.run(case, tmp_path / "whole", threads=2, progress=False)
+    (tmp_path / "case.toml").write_text(text)
+    out = tmp_path / "stopped"
+    p = subprocess.Popen([str(lbdem_binary), "run", str(tmp_path / "case.toml"), "--out", str(out)],
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    t0 = time.time()
+    while not (out / "results.h5").exists() and time.time() - t0 < 60:
+        time.sleep(0.01)
+    time.sleep(0.3)
+    p.send_signal(signal.SIGTERM)
+    assert p.wait() == 0
+    assert (out / "checkpoint.lbdem").exists()
+    changed = lbdem.Case.from_str(text.replace("max_steps = 600", "max_steps = 500"))
+    with pytest.raises(lbdem.ResumeError, match="run.max_steps: 600 → 500"):
+        lbdem.run(changed, out, progress=False, resume=True)
+    res = lbdem.run(None, out, threads=1, progress=False, resume=True)
+    assert res.summary["steps"] == 600 and 0 < res.summary["resumed_from_step"] < 600
+    a, b = whole.timeseries(as_frame=False), res.timeseries(as_frame=False)
+    assert a.keys() == b.keys()
+    for k in a:
+        assert np.array_equal(a[k].view(np.uint64), b[k].view(np.uint64)), k
+    assert np.array_equal(whole.fluid()["velocity"], res.fluid()["velocity"])
+    with pytest.raises(lbdem.ResumeError, match="no checkpoint"):
+        lbdem.run(None, out, progress=False, resume=True)

@@ -1,0 +1,307 @@
+//! Checkpoint and exact restart (docs/output.md, "Checkpoints"): a run stopped at an
+//! arbitrary step and resumed — through the library, after SIGTERM, after kill -9 — ends
+//! with every dataset of `results.h5` and every summary value of the run that was not
+//! stopped, bit for bit; a kill at any moment leaves `results.h5` and the checkpoint
+//! readable; a changed case, another version or a broken checkpoint is refused.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use lbdem::{Case, RunOptions};
+
+fn example(name: &str) -> Case {
+    Case::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("examples").join(name)).unwrap()
+}
+
+/// Every dataset of a results file as bits (reals by their bit patterns), by path.
+fn datasets(path: &Path) -> BTreeMap<String, Vec<u64>> {
+    fn walk(g: &hdf5::Group, prefix: &str, out: &mut BTreeMap<String, Vec<u64>>) {
+        for name in g.member_names().unwrap() {
+            let path = format!("{prefix}/{name}");
+            if let Ok(sub) = g.group(&name) {
+                walk(&sub, &path, out);
+                continue;
+            }
+            let d = g.dataset(&name).unwrap();
+            use hdf5::types::TypeDescriptor as T;
+            let bits = match d.dtype().unwrap().to_descriptor().unwrap() {
+                T::Float(_) => d
+                    .read_raw::<f64>()
+                    .unwrap()
+                    .into_iter()
+                    .map(f64::to_bits)
+                    .collect(),
+                T::Unsigned(_) | T::Integer(_) | T::Boolean => d.read_raw::<u64>().unwrap(),
+                other => panic!("{path}: a dataset of {other:?}"),
+            };
+            out.insert(path, bits);
+        }
+    }
+    let f = hdf5::File::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut out = BTreeMap::new();
+    walk(&f, "", &mut out);
+    out
+}
+
+fn summary(dir: &Path) -> serde_json::Map<String, serde_json::Value> {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
+}
+
+/// `b`'s results and summary are `a`'s, bit for bit (timings and the resume's own keys
+/// aside).
+fn assert_same_run(a: &Path, b: &Path, what: &str) {
+    let (da, db) = (datasets(&a.join("results.h5")), datasets(&b.join("results.h5")));
+    assert_eq!(
+        da.keys().collect::<Vec<_>>(),
+        db.keys().collect::<Vec<_>>(),
+        "{what}: datasets"
+    );
+    for (k, v) in &da {
+        assert!(v == &db[k], "{what}: {k} differs");
+    }
+    let (sa, sb) = (summary(a), summary(b));
+    let own = ["wall_time_s", "threads", "mlups", "resumed_from_step"];
+    for (k, v) in &sa {
+        if !own.contains(&k.as_str()) {
+            assert_eq!(sb.get(k), Some(v), "{what}: summary {k}");
+        }
+    }
+    assert!(sb.contains_key("resumed_from_step"), "{what}: says it was resumed");
+    assert!(!b.join(lbdem::checkpoint::CHECKPOINT_FILE).exists(), "{what}: a finished run keeps no checkpoint");
+    assert!(!b.join("results.h5.part").exists(), "{what}: no working copy left");
+}
+
+fn opts(out: &Path, threads: usize) -> RunOptions {
+    RunOptions {
+        threads: Some(threads),
+        progress: false,
+        ..RunOptions::new(out)
+    }
+}
+
+/// Every kind that steps: stopped at an arbitrary step (between two checks), resumed on
+/// another thread count, it ends as the run that was not stopped.
+#[test]
+fn every_kind_stopped_anywhere_resumes_bit_for_bit() {
+    let _io = crate::io_lock();
+    let sand = Case::parse(crate::cases::sand_production::TINY, None).unwrap();
+    let mut cases: Vec<(Case, u64, u64)> = vec![
+        (example("validation/channel_plates_trt.toml"), 1300, 777),
+        (example("dem_outlet.toml"), 3000, 1234),
+        (example("validation/fixed_sphere_drag.toml"), 60, 37),
+        (example("permeability_sc_array.toml"), 400, 213),
+        (sand, 40, 23),
+        (example("validation/settling_sphere_gap.toml"), 80, 53),
+    ];
+    let mut kinds: Vec<&str> = cases.iter().map(|(c, _, _)| c.kind()).collect();
+    kinds.push("packing");
+    kinds.sort();
+    assert_eq!(kinds, lbdem::case::kinds(), "every kind (packing has no steps: below)");
+    let dir = tempfile::tempdir().unwrap();
+    for (case, steps, stop) in &mut cases {
+        let kind = case.kind();
+        case.limit_steps(*steps).unwrap();
+        let whole = dir.path().join(format!("{kind}-whole"));
+        lbdem::run(case, &opts(&whole, 2)).unwrap();
+        let part = dir.path().join(format!("{kind}-part"));
+        let stopped = lbdem::run(
+            case,
+            &RunOptions {
+                stop_at_step: Some(*stop),
+                ..opts(&part, 2)
+            },
+        )
+        .unwrap();
+        assert_eq!(stopped.summary["interrupted"], true, "{kind}");
+        assert_eq!(stopped.summary["checkpoint_step"], *stop, "{kind}");
+        let header = lbdem::checkpoint::read_header(&part.join("checkpoint.lbdem")).unwrap();
+        assert_eq!((header.kind.as_str(), header.steps), (kind, *stop));
+        let resumed = lbdem::resume(None, &opts(&part, 1)).unwrap();
+        assert_eq!(resumed.summary["resumed_from_step"], *stop, "{kind}");
+        assert_same_run(&whole, &part, kind);
+    }
+}
+
+/// A packing's run is its generation, with no steps after it: it writes no checkpoint,
+/// and resuming it says so.
+#[test]
+fn a_packing_has_nothing_to_resume() {
+    let _io = crate::io_lock();
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("p");
+    let mut case = example("packing_small.toml");
+    case.limit_steps(200).unwrap();
+    lbdem::run(&case, &opts(&out, 2)).unwrap();
+    let e = lbdem::resume(None, &opts(&out, 2)).unwrap_err().to_string();
+    assert!(e.contains("no checkpoint") && e.contains("lbdem run"), "{e}");
+}
+
+fn lbdem_run(args: &[&std::ffi::OsStr]) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_lbdem"));
+    c.arg("run").args(args).stdout(Stdio::null()).stderr(Stdio::piped());
+    c
+}
+
+/// A case whose run takes a second or two, most of it stepping and writing rows,
+/// checkpoints every `every` steps, and the fluid field (256 k cells) at the end.
+fn long_case(dir: &Path, every: u64) -> PathBuf {
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/permeability_sc_array.toml"),
+    )
+    .unwrap()
+    .replace("dx = 2.0e-5", "dx = 5.0e-6")
+    .replace("check_interval = 100", "check_interval = 10")
+    .replace("max_steps = 50000", "max_steps = 400")
+    .replace("tolerance = 1e-6", "tolerance = 1e-30")
+    .replace("force_lattice = 1e-5", "force_lattice = 2e-6");
+    let path = dir.join("case.toml");
+    std::fs::write(&path, format!("{text}\n[checkpoint]\nevery_steps = {every}\n")).unwrap();
+    path
+}
+
+#[cfg(unix)]
+fn signal(child: &std::process::Child, sig: i32) {
+    // SAFETY: kill(2) on our own child's pid.
+    unsafe {
+        libc::kill(child.id() as i32, sig);
+    }
+}
+
+fn wait_for(path: &Path, child: &mut std::process::Child) {
+    let t0 = Instant::now();
+    while !path.exists() {
+        assert!(child.try_wait().unwrap().is_none(), "the run ended before {}", path.display());
+        assert!(t0.elapsed() < Duration::from_secs(120), "no {}", path.display());
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+/// SIGTERM (a scheduler's time limit) mid-run, and separately kill -9 after a
+/// checkpoint: `lbdem run --resume DIR` ends as the run that was not stopped.
+#[cfg(unix)]
+#[test]
+fn sigterm_and_kill_9_runs_resume_bit_for_bit() {
+    let _io = crate::io_lock();
+    let dir = tempfile::tempdir().unwrap();
+    let case = long_case(dir.path(), 100);
+    let whole = dir.path().join("whole");
+    let st = lbdem_run(&[case.as_os_str(), "--out".as_ref(), whole.as_os_str()])
+        .status()
+        .unwrap();
+    assert!(st.success());
+    for (sig, name) in [(libc::SIGTERM, "sigterm"), (libc::SIGKILL, "kill9")] {
+        let out = dir.path().join(name);
+        let mut child = lbdem_run(&[case.as_os_str(), "--out".as_ref(), out.as_os_str()])
+            .spawn()
+            .unwrap();
+        if sig == libc::SIGTERM {
+            // Anywhere after the first rows.
+            wait_for(&out.join("results.h5"), &mut child);
+            std::thread::sleep(Duration::from_millis(200));
+        } else {
+            wait_for(&out.join("checkpoint.lbdem"), &mut child);
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        signal(&child, sig);
+        let status = child.wait().unwrap();
+        if sig == libc::SIGTERM {
+            assert!(status.success(), "{name}: a stopped run exits cleanly");
+            assert_eq!(summary(&out)["interrupted"], true);
+        } else {
+            assert!(!status.success());
+        }
+        let header = lbdem::checkpoint::read_header(&out.join("checkpoint.lbdem")).unwrap();
+        assert!(header.steps > 0 && header.steps < 400, "{name}: {}", header.steps);
+        let r = lbdem_run(&["--resume".as_ref(), out.as_os_str(), "--threads".as_ref(), "1".as_ref()])
+            .output()
+            .unwrap();
+        assert!(r.status.success(), "{name}: {}", String::from_utf8_lossy(&r.stderr));
+        assert_same_run(&whole, &out, name);
+    }
+}
+
+/// kill -9 at moments spread over a run, its end (the fluid field) included: each time,
+/// `results.h5` (when there is one yet) opens with whole time series and the checkpoint
+/// (when there is one) reads back whole.
+#[cfg(unix)]
+#[test]
+fn a_kill_at_any_moment_leaves_readable_files() {
+    let _io = crate::io_lock();
+    let dir = tempfile::tempdir().unwrap();
+    let case = long_case(dir.path(), 50);
+    let t0 = Instant::now();
+    let probe = dir.path().join("probe");
+    assert!(lbdem_run(&[case.as_os_str(), "--out".as_ref(), probe.as_os_str()]).status().unwrap().success());
+    let total = t0.elapsed();
+    let kills = 8;
+    let mut seen = (0, 0);
+    for k in 0..kills {
+        let out = dir.path().join(format!("k{k}"));
+        let mut child = lbdem_run(&[case.as_os_str(), "--out".as_ref(), out.as_os_str()])
+            .spawn()
+            .unwrap();
+        // From the start to past the end of a whole run (process start-up varies).
+        std::thread::sleep(total.mul_f64(0.1 + 1.0 * k as f64 / kills as f64));
+        signal(&child, libc::SIGKILL);
+        let _ = child.wait();
+        let results = out.join("results.h5");
+        if results.exists() {
+            let f = hdf5::File::open(&results).unwrap_or_else(|e| panic!("kill {k}: {e}"));
+            let g = f.group("timeseries").unwrap();
+            let rows = g.dataset("time_s").map(|d| d.size()).unwrap_or(0);
+            for name in g.member_names().unwrap() {
+                assert_eq!(g.dataset(&name).unwrap().size(), rows, "kill {k}: {name}");
+            }
+            seen.0 += 1;
+        }
+        let ck = out.join("checkpoint.lbdem");
+        if ck.exists() {
+            lbdem::checkpoint::verify(&ck).unwrap_or_else(|e| panic!("kill {k}: {e}"));
+            seen.1 += 1;
+        }
+    }
+    assert!(seen.0 >= kills / 2 && seen.1 >= 1, "kills that found files: {seen:?}");
+}
+
+/// Resuming with a changed case, from a damaged checkpoint or from a folder without one
+/// is refused with what is wrong; `[checkpoint]` may change, and --force resumes a
+/// changed case.
+#[test]
+fn resuming_refuses_a_changed_case_or_a_broken_checkpoint() {
+    let _io = crate::io_lock();
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let mut case = example("permeability_sc_array.toml");
+    case.limit_steps(300).unwrap();
+    let stopped = RunOptions {
+        stop_at_step: Some(120),
+        ..opts(&out, 2)
+    };
+    lbdem::run(&case, &stopped).unwrap();
+    let ck = out.join("checkpoint.lbdem");
+    let saved = std::fs::read(&ck).unwrap();
+    let changed = Case::parse(&case.source.replace("max_steps = 300", "max_steps = 290"), None).unwrap();
+    let e = lbdem::resume(Some(&changed), &opts(&out, 2)).unwrap_err();
+    assert_eq!(e.variant(), "Resume");
+    let e = e.to_string();
+    assert!(e.contains("run.max_steps: 300 → 290") && e.contains("--force"), "{e}");
+    let recheck = Case::parse(&format!("{}\n[checkpoint]\nevery_minutes = 5.0\n", case.source), None).unwrap();
+    // A broken checkpoint: truncated, or not one at all.
+    std::fs::write(&ck, &saved[..saved.len() / 2]).unwrap();
+    let e = lbdem::resume(None, &opts(&out, 2)).unwrap_err().to_string();
+    assert!(e.contains("not a readable checkpoint"), "{e}");
+    std::fs::write(&ck, b"kind = \"channel\"\n").unwrap();
+    let e = lbdem::resume(None, &opts(&out, 2)).unwrap_err().to_string();
+    assert!(e.contains("does not start as an lbdem checkpoint"), "{e}");
+    let e = lbdem::resume(None, &opts(&dir.path().join("none"), 2)).unwrap_err().to_string();
+    assert!(e.contains("is not a run's output directory"), "{e}");
+    std::fs::write(&ck, &saved).unwrap();
+    lbdem::resume(Some(&recheck), &opts(&out, 2)).unwrap();
+    assert_eq!(summary(&out)["steps"], 300);
+    // --force: the changed case runs from the checkpoint.
+    lbdem::run(&case, &RunOptions { force: true, ..stopped }).unwrap();
+    lbdem::resume(Some(&changed), &RunOptions { force: true, ..opts(&out, 2) }).unwrap();
+    assert_eq!(summary(&out)["steps"], 290);
+}
