@@ -49,7 +49,7 @@ pub fn run_summary(case: &lbdem::Case) -> serde_json::Map<String, serde_json::Va
 }
 
 mod cases {
-    mod checkpoint;
+    pub(crate) mod checkpoint;
     mod cli;
     mod errors;
     mod examples;

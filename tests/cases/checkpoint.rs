@@ -16,7 +16,7 @@ fn example(name: &str) -> Case {
 }
 
 /// Every dataset of a results file as bits (reals by their bit patterns), by path.
-fn datasets(path: &Path) -> BTreeMap<String, Vec<u64>> {
+pub(crate) fn datasets(path: &Path) -> BTreeMap<String, Vec<u64>> {
     fn walk(g: &hdf5::Group, prefix: &str, out: &mut BTreeMap<String, Vec<u64>>) {
         for name in g.member_names().unwrap() {
             let path = format!("{prefix}/{name}");

@@ -45,6 +45,8 @@ fn with(extra: &str, replace: &[(&str, &str)]) -> String {
     s
 }
 
+/// Also: the same run on one thread is the same, bit for bit, with its broken bonds and
+/// removed grains (every dataset of `results.h5`).
 #[test]
 fn a_tiny_run_keeps_its_mass_and_loses_grains_only_through_the_hole() {
     let _io = crate::io_lock();
@@ -66,6 +68,19 @@ fn a_tiny_run_keeps_its_mass_and_loses_grains_only_through_the_hole() {
     );
     assert!(f("produced_count") >= 1.0, "no sand produced");
     assert!(f("broken_bonds") >= 1.0, "no bond broke");
+    let one = dir.path().join("one");
+    let s1 = crate::run_in(&case, &one, 1);
+    for k in ["produced_mass_kg", "broken_bonds", "final_porosity", "steps"] {
+        assert_eq!(s1[k], s[k], "1 and 2 threads: {k}");
+    }
+    let (a, b) = (
+        crate::cases::checkpoint::datasets(&out.join("results.h5")),
+        crate::cases::checkpoint::datasets(&one.join("results.h5")),
+    );
+    assert_eq!(a.keys().collect::<Vec<_>>(), b.keys().collect::<Vec<_>>());
+    for (k, v) in &a {
+        assert!(v == &b[k], "1 and 2 threads: {k} differs");
+    }
     assert!(
         (initial - remaining - produced).abs() <= 1e-12 * initial,
         "{initial} ≠ {remaining} + {produced}"
