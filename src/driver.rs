@@ -277,7 +277,7 @@ fn execute(
         Ok(s) => s,
         Err(mut e) => {
             // What was written stays readable; the last checkpoint, if any, is kept.
-            let _ = results.publish();
+            let _ = results.close();
             if let (RunError::Unstable { hint, .. }, Some(step)) = (&mut e, saver.written) {
                 hint.push_str(&format!(
                     "; the last checkpoint (step {step}) is kept: change the case and continue from it with lbdem run --resume {} CASE --force",
@@ -539,6 +539,45 @@ pub(crate) fn check(model: &dyn Model, sums: Option<&lbm::FluidSums>) -> Result<
                 what: "non-finite position or velocity".into(),
                 place: format!("particle {}", p.id[i]),
                 hint: guards.particle_fix.clone(),
+            });
+        }
+    }
+    if let Some(d) = e.dem() {
+        let at = |id: u64| {
+            let x = d.particles.index_of(id).map(|i| d.particles.position[i]);
+            x.map_or(format!("particle {id}"), |x| {
+                format!("particle {id} (centre ({:.4e}, {:.4e}, {:.4e}) m)", x.x, x.y, x.z)
+            })
+        };
+        let hint = if e.steps() == 0 {
+            "in the initial state: place the spheres apart and in front of every wall".to_string()
+        } else {
+            guards.particle_fix.clone()
+        };
+        if let Some((id, k)) = d.escaped() {
+            return Err(RunError::Unstable {
+                step: e.steps(),
+                what: format!("a particle left the domain through wall {k} (not through an outlet)"),
+                place: at(id),
+                hint,
+            });
+        }
+        if let Some((ratio, id, with)) = d.worst_overlap()
+            && ratio > guards.max_overlap
+        {
+            let other = match with {
+                dem::Touching::Particle(j) => format!("particle {j}"),
+                dem::Touching::Wall(k) => format!("wall {k}"),
+            };
+            return Err(RunError::Unstable {
+                step: e.steps(),
+                what: format!(
+                    "an overlap of {:.0}% of the radius (the limit is {:.0}%: the contacts have left Hertz's range)",
+                    100.0 * ratio,
+                    100.0 * guards.max_overlap
+                ),
+                place: format!("{} and {other}", at(id)),
+                hint,
             });
         }
     }

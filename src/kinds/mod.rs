@@ -167,9 +167,19 @@ pub struct Guards {
     pub unstable_fix: String,
     /// The fix for a Mach number above `max_mach`.
     pub mach_fix: String,
-    /// The fix for a non-finite particle state.
+    /// The fix for a non-finite particle state, an overlap above `max_overlap` or a
+    /// particle that left through a wall.
     pub particle_fix: String,
+    /// Largest overlap of two spheres (or a sphere and a wall) allowed, as a fraction of
+    /// the smaller radius ([`MAX_OVERLAP`]).
+    pub max_overlap: f64,
 }
+
+/// The overlap, as a fraction of the radius, at which a run stops as unphysical: Hertz
+/// contact is meant for overlaps of a few percent (the sand cases are set for 1–2% at
+/// the confining stress); a quarter of the radius means a DEM step too long for the
+/// stiffness, or grains far too soft for the load.
+pub const MAX_OVERLAP: f64 = 0.25;
 
 impl Guards {
     /// Guards of a fluid driven by the force that `force_key` sets: reduce it (or raise
@@ -180,6 +190,7 @@ impl Guards {
             unstable_fix: format!("reduce {force_key} or raise lattice.tau"),
             mach_fix: format!("reduce {force_key}"),
             particle_fix: String::new(),
+            max_overlap: MAX_OVERLAP,
         }
     }
 
@@ -190,6 +201,7 @@ impl Guards {
             unstable_fix: String::new(),
             mach_fix: String::new(),
             particle_fix: fix.into(),
+            max_overlap: MAX_OVERLAP,
         }
     }
 }

@@ -1413,6 +1413,7 @@ impl Model for SandModel {
             unstable_fix: "lower injection.rate or refine lattice.dx (both raise τ)".into(),
             mach_fix: "lower injection.rate or lattice.max_mach's margin (leave lattice.tau out to derive it)".into(),
             particle_fix: "raise coupling.substeps or lower confinement.dt_fraction".into(),
+            max_overlap: super::MAX_OVERLAP,
         }
     }
     fn schedule(&self) -> Schedule {

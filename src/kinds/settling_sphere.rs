@@ -507,6 +507,7 @@ impl Model for SettlingModel {
             unstable_fix: "raise lattice.tau or refine lattice.dx".into(),
             mach_fix: "lower lattice.tau or refine lattice.dx".into(),
             particle_fix: "raise coupling.substeps or lower material.young".into(),
+            max_overlap: super::MAX_OVERLAP,
         }
     }
     /// To terminal velocity in a gap, to rest on the floor in a box, or for

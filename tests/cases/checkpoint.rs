@@ -305,3 +305,47 @@ fn resuming_refuses_a_changed_case_or_a_broken_checkpoint() {
     lbdem::resume(Some(&changed), &RunOptions { force: true, ..opts(&out, 2) }).unwrap();
     assert_eq!(summary(&out)["steps"], 290);
 }
+
+/// An unphysical particle state stops the run with the step, the particle and the fix:
+/// an overlap above a quarter of the radius, a particle behind a wall (not through an
+/// outlet); the last checkpoint, written at a check that passed, is kept and named, and
+/// `results.h5` is whole.
+#[test]
+fn an_unphysical_state_stops_naming_the_particle_and_keeps_the_last_checkpoint() {
+    let _io = crate::io_lock();
+    let impact = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/validation/dem_wall_impact.toml"),
+    )
+    .unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let run = |name: &str, from: &str, to: &str, extra: &str| {
+        assert!(impact.contains(from), "{from}");
+        let text = format!("{}{extra}", impact.replace(from, to));
+        let out = dir.path().join(name);
+        let e = lbdem::run(&Case::parse(&text, None).unwrap(), &opts(&out, 1)).unwrap_err();
+        assert_eq!(e.variant(), "Unstable", "{e}");
+        (e.to_string(), out)
+    };
+    let (e, _) = run("overlap", "6.0e-4]", "3.0e-4]", "");
+    for part in ["step 0", "an overlap of 40% of the radius", "particle 0 (centre", "and wall 0", "place the spheres apart"] {
+        assert!(e.contains(part), "{e}\nlacks {part}");
+    }
+    let (e, _) = run("escaped", "6.0e-4]", "-1.0e-4]", "");
+    assert!(e.contains("a particle left the domain through wall 0 (not through an outlet)"), "{e}");
+    // At 40 m/s the impact's overlap passes a quarter of the radius between two rows.
+    let fast = impact.replace("-0.5]", "-40.0]");
+    let text = format!(
+        "{}\n[checkpoint]\nevery_steps = 4\n",
+        fast.replace("output_interval = 1.0e-4", "output_interval = 2.0e-7")
+    );
+    let out = dir.path().join("fast");
+    let e = lbdem::run(&Case::parse(&text, None).unwrap(), &opts(&out, 1))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("an overlap of") && e.contains("reduce run.dt"), "{e}");
+    let header = lbdem::checkpoint::verify(&out.join("checkpoint.lbdem")).unwrap();
+    assert!(e.contains(&format!("the last checkpoint (step {}) is kept", header.steps)), "{e}");
+    let rows = datasets(&out.join("results.h5"))["/timeseries/time_s"].len();
+    assert!(rows as u64 > header.steps, "{rows} rows");
+    assert!(!out.join("results.h5.part").exists());
+}

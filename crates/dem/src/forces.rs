@@ -353,6 +353,43 @@ impl DemSystem {
         most
     }
 
+    /// The largest overlap relative to the smaller radius of the pair (unbonded pairs),
+    /// or to the sphere's radius against a wall it is in front of (outside the wall's
+    /// hole): `(δ / r, particle id, what it overlaps)`; `None` when nothing touches.
+    pub fn worst_overlap(&self) -> Option<(Real, u64, Touching)> {
+        let p = &self.particles;
+        let mut worst: Option<(Real, u64, Touching)> = None;
+        let mut see = |ratio: Real, id: u64, with: Touching| {
+            if ratio > 0.0 && worst.is_none_or(|(w, _, _)| ratio > w) {
+                worst = Some((ratio, id, with));
+            }
+        };
+        for (i, j, d) in self.unbonded_pairs() {
+            see(d / p.radius[i].min(p.radius[j]), p.id[i], Touching::Particle(p.id[j]));
+        }
+        for (k, wall) in self.walls.iter().enumerate() {
+            for i in 0..p.len() {
+                let x = &p.position[i];
+                let gap = wall.distance(x);
+                if gap >= 0.0 && !wall.in_hole(x) {
+                    see((p.radius[i] - gap) / p.radius[i], p.id[i], Touching::Wall(k));
+                }
+            }
+        }
+        worst
+    }
+
+    /// A particle whose centre is behind a wall's plane outside the wall's hole — it
+    /// left the domain other than through an outlet: `(particle id, wall index)`.
+    pub fn escaped(&self) -> Option<(u64, usize)> {
+        let p = &self.particles;
+        self.walls.iter().enumerate().find_map(|(k, wall)| {
+            (0..p.len())
+                .find(|&i| wall.distance(&p.position[i]) < 0.0 && !wall.in_hole(&p.position[i]))
+                .map(|i| (p.id[i], k))
+        })
+    }
+
     /// Elastic energy stored in contacts (Hertz `2/5 k_n δ^{5/2}`) and bonds (J);
     /// tangential springs are not counted.
     pub fn potential_energy(&self) -> Real {
@@ -446,4 +483,13 @@ fn gather(entries: &[u32], items: &[PairOut], r: Real, f: &mut Vec3, t: &mut Vec
 
 fn ri_rj(p: &crate::particles::Particles, i: usize, j: usize) -> Real {
     p.radius[i] + p.radius[j]
+}
+
+/// What a sphere overlaps ([`DemSystem::worst_overlap`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Touching {
+    /// Another sphere, by id.
+    Particle(u64),
+    /// A wall, by index.
+    Wall(usize),
 }

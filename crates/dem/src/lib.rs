@@ -24,7 +24,7 @@ mod wall;
 
 pub use bond::{Bond, BondParams, BreakMode, BreakRecord};
 pub use error::DemError;
-pub use forces::ContactRecord;
+pub use forces::{ContactRecord, Touching};
 pub use material::{Material, PairParams, rayleigh_time_step, restitution_damping};
 pub use neighbor::NeighborList;
 pub use packing::{
