@@ -18,7 +18,7 @@ use bincode::Options;
 use serde::Serialize;
 use serde::de::DeserializeOwned;
 
-use crate::engine::State;
+use crate::engine::{State, StateView};
 use crate::error::RunError;
 use crate::output::io_err;
 
@@ -103,7 +103,7 @@ pub(crate) fn write(
     path: &Path,
     header: &Header,
     position: &Position,
-    state: &State,
+    state: &StateView<'_>,
     extra: &[u8],
     results: Option<&Path>,
 ) -> Result<(), RunError> {
@@ -235,4 +235,30 @@ pub(crate) fn read(path: &Path) -> Result<Loaded, RunError> {
         extra,
         results,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{Case, Simulation};
+
+    /// A checkpoint writes the borrowed view and reads the owned state: their bytes are
+    /// the same for every engine.
+    #[test]
+    fn the_state_view_serialises_as_the_state() {
+        for text in [
+            include_str!("../examples/permeability_sc_array.toml"),
+            include_str!("../examples/dem_outlet.toml"),
+            include_str!("../examples/validation/fixed_sphere_drag.toml"),
+            include_str!("../examples/validation/settling_sphere_gap.toml"),
+        ] {
+            let case = Case::parse(text, None).unwrap();
+            let mut sim = Simulation::new(&case, Some(1)).unwrap();
+            sim.step(3).unwrap();
+            let view = encode(&sim.engine().state_view());
+            assert_eq!(view, encode(&sim.export_state()), "{}", case.kind());
+            let back: State = decode(&view).unwrap();
+            assert!(back == sim.export_state(), "{}", case.kind());
+        }
+    }
 }

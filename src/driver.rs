@@ -365,7 +365,7 @@ impl Checkpointer {
             wall_time_s: self.prior_wall + self.started.elapsed().as_secs_f64(),
             sequence: self.sequence,
         };
-        let state = model.engine().export_state();
+        let state = model.engine().state_view();
         checkpoint::write(
             &self.path,
             &header,
@@ -741,15 +741,41 @@ impl Progress {
     }
 }
 
-/// The final fluid state in SI, for `/fluid`.
+/// The final fluid state in SI, for `/fluid`, computed and written one x-plane at a
+/// time (the rows of a plane in parallel): the run's peak memory stays that of its
+/// lattice.
 pub(crate) fn write_fluid(
     results: &ResultsFile,
     solver: &Solver,
     units: &Units,
 ) -> Result<(), RunError> {
-    let (velocity, density) = fluid_si(solver, units);
+    use rayon::prelude::*;
     let g = solver.geometry();
-    results.write_fluid(g.dims(), &velocity, &density, &g.solid_mask())
+    let [_, _, nz] = g.dims();
+    results.write_fluid_planes(g.dims(), |x, velocity, density, solid| {
+        let mut fill = || {
+            velocity
+                .par_chunks_mut(3 * nz)
+                .zip(density.par_chunks_mut(nz))
+                .zip(solid.par_chunks_mut(nz))
+                .enumerate()
+                .for_each(|(y, ((u, rho), flag))| {
+                    for z in 0..nz {
+                        let i = g.index(x, y, z);
+                        let (r, v) = solver.moments(i);
+                        rho[z] = units.density_to_si(r);
+                        for c in 0..3 {
+                            u[3 * z + c] = units.velocity_to_si(v[c]);
+                        }
+                        flag[z] = u8::from(!g.is_fluid(i));
+                    }
+                })
+        };
+        match solver.pool() {
+            Some(p) => p.install(fill),
+            None => fill(),
+        }
+    })
 }
 
 /// The velocity (m/s) and density (kg/m³) of every node, x fastest.

@@ -23,6 +23,41 @@ pub enum State {
     Held(HeldState),
 }
 
+/// A [`State`] borrowed from its engine ([`Engine::state_view`]): it serialises exactly
+/// as the exported state does, without copying the fluid's populations (the particles'
+/// state, small beside them, is exported). A checkpoint is written from it.
+#[derive(serde::Serialize)]
+#[serde(rename = "State")]
+pub enum StateView<'a> {
+    /// [`State::Fluid`].
+    Fluid(lbm::SolverStateView<'a>),
+    /// [`State::Particles`].
+    Particles(Box<DemState>),
+    /// [`State::Coupled`], the fields of [`CoupledState`] in order.
+    Coupled(CoupledView<'a>),
+    /// [`State::Held`], the fields of [`HeldState`] in order.
+    Held(HeldView<'a>),
+}
+
+/// [`CoupledState`] borrowed.
+#[derive(serde::Serialize)]
+#[serde(rename = "CoupledState")]
+pub struct CoupledView<'a> {
+    lbm: lbm::SolverStateView<'a>,
+    dem: DemState,
+    hydro_force: &'a [Vec3],
+    hydro_torque: &'a [Vec3],
+}
+
+/// [`HeldState`] borrowed.
+#[derive(serde::Serialize)]
+#[serde(rename = "HeldState")]
+pub struct HeldView<'a> {
+    lbm: lbm::SolverStateView<'a>,
+    force: &'a [Vec3],
+    torque: &'a [Vec3],
+}
+
 impl State {
     fn name(&self) -> &'static str {
         match self {
@@ -74,6 +109,8 @@ pub trait Engine: Send + Sync {
     }
     /// The state a checkpoint holds.
     fn export_state(&self) -> State;
+    /// [`Engine::export_state`] borrowed, for writing it without a copy of the fluid.
+    fn state_view(&self) -> StateView<'_>;
     /// Restores an exported state into an engine built from the same case.
     fn import_state(&mut self, state: &State) -> Result<(), RunError>;
 }
@@ -99,6 +136,9 @@ impl Engine for Solver {
     fn export_state(&self) -> State {
         State::Fluid(Solver::export_state(self))
     }
+    fn state_view(&self) -> StateView<'_> {
+        StateView::Fluid(Solver::state_view(self))
+    }
     fn import_state(&mut self, state: &State) -> Result<(), RunError> {
         match state {
             State::Fluid(s) => Ok(Solver::import_state(self, s)?),
@@ -123,6 +163,9 @@ impl Engine for DemSystem {
     }
     fn export_state(&self) -> State {
         State::Particles(Box::new(DemSystem::export_state(self)))
+    }
+    fn state_view(&self) -> StateView<'_> {
+        StateView::Particles(Box::new(DemSystem::export_state(self)))
     }
     fn import_state(&mut self, state: &State) -> Result<(), RunError> {
         match state {
@@ -160,6 +203,14 @@ impl Engine for CoupledSystem {
     fn export_state(&self) -> State {
         State::Coupled(Box::new(CoupledSystem::export_state(self)))
     }
+    fn state_view(&self) -> StateView<'_> {
+        StateView::Coupled(CoupledView {
+            lbm: self.lbm.state_view(),
+            dem: self.dem.export_state(),
+            hydro_force: &self.hydro_force,
+            hydro_torque: &self.hydro_torque,
+        })
+    }
     fn import_state(&mut self, state: &State) -> Result<(), RunError> {
         match state {
             State::Coupled(s) => Ok(CoupledSystem::import_state(self, s)?),
@@ -196,6 +247,13 @@ impl Engine for HeldSystem {
     }
     fn export_state(&self) -> State {
         State::Held(HeldSystem::export_state(self))
+    }
+    fn state_view(&self) -> StateView<'_> {
+        StateView::Held(HeldView {
+            lbm: self.lbm.state_view(),
+            force: &self.force,
+            torque: &self.torque,
+        })
     }
     fn import_state(&mut self, state: &State) -> Result<(), RunError> {
         match state {

@@ -102,6 +102,12 @@ impl Simulation {
         self.model.engine().export_state()
     }
 
+    /// The engine stepped.
+    #[cfg(test)]
+    pub(crate) fn engine(&self) -> &dyn crate::engine::Engine {
+        self.model.engine()
+    }
+
     /// Restores a state exported from a simulation of the same case: the next steps
     /// continue bit for bit as that simulation's would.
     pub fn import_state(&mut self, state: &State) -> Result<(), RunError> {

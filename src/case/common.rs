@@ -221,6 +221,9 @@ pub struct RunSection {
     /// Body force density along x in lattice units (permeability: 1e-5 by default, the
     /// paper's value; channel: see `channel.acceleration`).
     pub force_lattice: Option<f64>,
+    /// Largest memory the run may take (bytes); the memory available when absent.
+    #[serde(default)]
+    pub max_memory: Option<f64>,
 }
 
 pub(crate) fn default_max_steps() -> u64 {
@@ -240,6 +243,7 @@ impl Default for RunSection {
             check_interval: default_check_interval(),
             tolerance: default_tolerance(),
             force_lattice: None,
+            max_memory: None,
         }
     }
 }
@@ -438,8 +442,18 @@ impl Derived {
 /// MLUPS per thread assumed by the time estimate (docs/performance.md: ~70 measured).
 pub const NOMINAL_MLUPS_PER_THREAD: f64 = 60.0;
 
-/// Bytes a single-phase lattice of `dims` needs: 19 populations plus the node kinds
-/// (saturating at `usize::MAX`).
+/// Bytes per lattice cell of a run: the 19 populations (f64), the node kind, and one
+/// scalar field of f64 (the particles' solid fraction that the coupled kinds map for
+/// their output and guards). The output is written a plane at a time and a checkpoint
+/// streams the populations, so neither adds a field of the lattice.
+pub const BYTES_PER_CELL: usize = 19 * 8 + 1 + 8;
+/// What a run needs beside its lattice: the program, the HDF5 library, the threads'
+/// stacks and buffers.
+pub const BASE_BYTES: usize = 16_000_000;
+
+/// Bytes a run on a lattice of `dims` needs at its peak: [`BYTES_PER_CELL`] per cell
+/// and [`BASE_BYTES`] (saturating at `usize::MAX`). docs/errors.md ("Memory") gives
+/// the measured peaks it is checked against.
 pub fn estimated_memory_bytes(dims: [usize; 3]) -> usize {
     lattice_bytes(dims).unwrap_or(usize::MAX)
 }
@@ -448,7 +462,8 @@ pub fn estimated_memory_bytes(dims: [usize; 3]) -> usize {
 fn lattice_bytes(dims: [usize; 3]) -> Option<usize> {
     dims.iter()
         .try_fold(1usize, |n, &d| n.checked_mul(d))?
-        .checked_mul(19 * 8 + 1)
+        .checked_mul(BYTES_PER_CELL)?
+        .checked_add(BASE_BYTES)
 }
 
 /// The memory this machine can give a run (bytes): `MemAvailable` of /proc/meminfo, or
@@ -476,38 +491,56 @@ pub fn available_memory_bytes() -> u64 {
 /// (the spacing) and the fix.
 pub(crate) fn lattice_fits(ctx: &Context, key: &str, value: f64, dims: [usize; 3]) -> Result<(), CaseError> {
     let bytes = lattice_bytes(dims);
-    let available = available_memory_bytes();
+    let (limit, source) = memory_limit(ctx)?;
     match bytes {
-        Some(b) if (b as u64) <= available => Ok(()),
+        Some(b) if (b as u64) <= limit => Ok(()),
         _ => Err(ctx.invalid(
             key,
             value.to_string(),
             format!(
-                "the lattice of {} × {} × {} cells needs an estimated {} of memory, more than the {:.3} GB available (LBDEM_MAX_MEMORY overrides); use a coarser {key} or a smaller domain",
+                "the lattice of {} × {} × {} cells needs an estimated {} of memory, more than {source}; use a coarser {key} or a smaller domain",
                 dims[0],
                 dims[1],
                 dims[2],
                 bytes.map_or("more than 2^64 bytes".to_string(), |b| format!("{:.3} GB", b as f64 / 1e9)),
-                available as f64 / 1e9
             ),
         )),
     }
 }
 
+/// The memory a run may take (bytes) and how to say it: `run.max_memory` when the case
+/// gives it (checked to be a positive number of bytes), else what the machine has.
+fn memory_limit(ctx: &Context) -> Result<(u64, String), CaseError> {
+    if let Some(v) = ctx.number("run.max_memory") {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(ctx.invalid(
+                "run.max_memory",
+                v.to_string(),
+                "must be a positive number of bytes, e.g. 8e9".into(),
+            ));
+        }
+        return Ok((v as u64, format!("run.max_memory = {:.3} GB", v / 1e9)));
+    }
+    let available = available_memory_bytes();
+    Ok((
+        available,
+        format!("the {:.3} GB available (LBDEM_MAX_MEMORY overrides)", available as f64 / 1e9),
+    ))
+}
+
 /// Refuses, before anything is allocated, `count` particles whose estimated memory
 /// (about 1 kB each with their neighbour lists and contact histories) exceeds what the
-/// machine has, naming `key`.
+/// machine has (or `run.max_memory`), naming `key`.
 pub(crate) fn particles_fit(ctx: &Context, key: &str, count: f64) -> Result<(), CaseError> {
-    let available = available_memory_bytes() as f64;
+    let (limit, source) = memory_limit(ctx)?;
     let bytes = count * 1024.0;
-    if !(bytes <= available) {
+    if !(bytes <= limit as f64) {
         return Err(ctx.invalid(
             key,
             format!("{count:.0}"),
             format!(
-                "{count:.3e} particles need an estimated {:.3} GB, more than the {:.3} GB available; use fewer or larger particles",
+                "{count:.3e} particles need an estimated {:.3} GB, more than {source}; use fewer or larger particles",
                 bytes / 1e9,
-                available / 1e9
             ),
         ));
     }

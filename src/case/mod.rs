@@ -268,6 +268,16 @@ impl<'a> Context<'a> {
     }
 
     /// An invalid-value error for the dotted `key`, with its line when present.
+    /// The number at a dotted key path of the case (integer or real), if there is one.
+    pub(crate) fn number(&self, key: &str) -> Option<f64> {
+        let table: toml::Table = toml::from_str(self.source).ok()?;
+        let mut v = table.get(key.split('.').next()?)?;
+        for seg in key.split('.').skip(1) {
+            v = v.get(seg)?;
+        }
+        v.as_float().or_else(|| v.as_integer().map(|i| i as f64))
+    }
+
     pub(crate) fn invalid(&self, key: &str, value: String, reason: String) -> CaseError {
         CaseError::Invalid {
             file: self.file(),

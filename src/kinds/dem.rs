@@ -138,6 +138,9 @@ pub struct DemRunSection {
     /// series alone (e.g. a row every step of an impact).
     #[serde(default = "d_true")]
     pub snapshots: bool,
+    /// Largest memory the run may take (bytes); the memory available when absent.
+    #[serde(default)]
+    pub max_memory: Option<f64>,
 }
 fn d_true() -> bool {
     true

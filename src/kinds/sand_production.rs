@@ -444,6 +444,9 @@ pub struct SandRun {
     /// lattice step (the flow through the frozen sample: its permeability); false.
     #[serde(default)]
     pub hold_grains: bool,
+    /// Largest memory the run may take (bytes); the memory available when absent.
+    #[serde(default)]
+    pub max_memory: Option<f64>,
 }
 
 impl SandRun {

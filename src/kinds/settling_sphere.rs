@@ -93,6 +93,9 @@ pub struct SettlingRun {
     /// Simulated time (s); without it a gap runs to terminal velocity, a box until the
     /// sphere rests on the floor.
     pub duration: Option<f64>,
+    /// Largest memory the run may take (bytes); the memory available when absent.
+    #[serde(default)]
+    pub max_memory: Option<f64>,
 }
 
 impl Default for SettlingRun {
@@ -102,6 +105,7 @@ impl Default for SettlingRun {
             check_interval: default_check_interval(),
             tolerance: default_tolerance(),
             duration: None,
+            max_memory: None,
         }
     }
 }

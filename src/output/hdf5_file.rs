@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 
 use hdf5::types::VarLenUnicode;
 
-use super::{io_err, to_c_order, working_path};
+use super::{io_err, working_path};
 use crate::error::RunError;
 use crate::units::Units;
 
@@ -207,42 +207,60 @@ impl ResultsFile {
         self.publish_due()
     }
 
-    /// Writes (or replaces) the final fluid state: `velocity` (m/s) and `density`
-    /// (kg/m³) x fastest, `solid` 1 on non-fluid nodes.
-    pub fn write_fluid(
+    /// Writes (or replaces) the final fluid state, one x-plane at a time so that no
+    /// field of the whole lattice is held: `plane(x, velocity, density, solid)` fills
+    /// the plane's velocity (m/s, `(ny, nz, 3)` C order), density (kg/m³, `(ny, nz)`)
+    /// and solid flags (1 on non-fluid nodes).
+    pub fn write_fluid_planes(
         &self,
         dims: [usize; 3],
-        velocity: &[[f64; 3]],
-        density: &[f64],
-        solid: &[u8],
+        mut plane: impl FnMut(usize, &mut [f64], &mut [f64], &mut [u8]),
     ) -> Result<(), RunError> {
+        use ndarray::{ArrayView2, ArrayView3, s};
         let e = |err: hdf5::Error| io_err(&self.path, err);
         if self.file.link_exists("fluid") {
             self.file.unlink("fluid").map_err(e)?;
         }
         let g = self.file.create_group("fluid").map_err(e)?;
         let [nx, ny, nz] = dims;
-        let flat: Vec<f64> = velocity.iter().flatten().copied().collect();
-        g.new_dataset::<f64>()
+        let velocity = g
+            .new_dataset::<f64>()
             .shape([nx, ny, nz, 3])
             .create("velocity")
-            .and_then(|d| d.write_raw(&to_c_order(&flat, dims, 3)))
             .map_err(e)?;
-        g.new_dataset::<f64>()
+        let density = g
+            .new_dataset::<f64>()
             .shape([nx, ny, nz])
             .create("density")
-            .and_then(|d| d.write_raw(&to_c_order(density, dims, 1)))
             .map_err(e)?;
-        g.new_dataset::<u8>()
+        let solid = g
+            .new_dataset::<u8>()
             .shape([nx, ny, nz])
             .create("solid")
-            .and_then(|d| d.write_raw(&to_c_order(solid, dims, 1)))
             .map_err(e)?;
+        let (mut u, mut rho, mut flags) = (vec![0.0; ny * nz * 3], vec![0.0; ny * nz], vec![0u8; ny * nz]);
+        let shape = |err: ndarray::ShapeError| io_err(&self.path, err);
+        for x in 0..nx {
+            plane(x, &mut u, &mut rho, &mut flags);
+            velocity
+                .write_slice(
+                    ArrayView3::from_shape((ny, nz, 3), &u[..]).map_err(shape)?,
+                    s![x, .., .., ..],
+                )
+                .map_err(e)?;
+            density
+                .write_slice(ArrayView2::from_shape((ny, nz), &rho[..]).map_err(shape)?, s![x, .., ..])
+                .map_err(e)?;
+            solid
+                .write_slice(ArrayView2::from_shape((ny, nz), &flags[..]).map_err(shape)?, s![x, .., ..])
+                .map_err(e)?;
+        }
         self.file.flush().map_err(e)
     }
 
     /// Writes a scalar lattice field (x fastest in `data`) as the dataset
-    /// `group/name` of shape `(nx, ny, nz)`, replacing an older one.
+    /// `group/name` of shape `(nx, ny, nz)`, replacing an older one; a plane at a time,
+    /// with no copy of the whole field.
     pub fn write_field(
         &self,
         group: &str,
@@ -250,6 +268,7 @@ impl ResultsFile {
         dims: [usize; 3],
         data: &[f64],
     ) -> Result<(), RunError> {
+        use ndarray::{ArrayView2, s};
         let e = |err: hdf5::Error| io_err(&self.path, err);
         let g = if self.file.link_exists(group) {
             self.file.group(group).map_err(e)?
@@ -260,11 +279,22 @@ impl ResultsFile {
             g.unlink(name).map_err(e)?;
         }
         let [nx, ny, nz] = dims;
-        g.new_dataset::<f64>()
+        let d = g
+            .new_dataset::<f64>()
             .shape([nx, ny, nz])
             .create(name)
-            .and_then(|d| d.write_raw(&to_c_order(data, dims, 1)))
             .map_err(e)?;
+        let mut plane = vec![0.0; ny * nz];
+        for x in 0..nx {
+            for y in 0..ny {
+                for z in 0..nz {
+                    plane[y * nz + z] = data[x + nx * (y + ny * z)];
+                }
+            }
+            let view = ArrayView2::from_shape((ny, nz), &plane[..])
+                .map_err(|err| io_err(&self.path, err))?;
+            d.write_slice(view, s![x, .., ..]).map_err(e)?;
+        }
         self.file.flush().map_err(e)
     }
 

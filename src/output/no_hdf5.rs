@@ -52,12 +52,10 @@ impl ResultsFile {
         Ok(())
     }
     /// No-op.
-    pub fn write_fluid(
+    pub fn write_fluid_planes(
         &self,
         _d: [usize; 3],
-        _u: &[[f64; 3]],
-        _r: &[f64],
-        _s: &[u8],
+        _plane: impl FnMut(usize, &mut [f64], &mut [f64], &mut [u8]),
     ) -> Result<(), RunError> {
         Ok(())
     }

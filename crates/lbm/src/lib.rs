@@ -24,5 +24,5 @@ pub use collision::{Collision, Rates};
 pub use error::LbmError;
 pub use geometry::{Face, Geometry, Node};
 pub use psm::{PlaneCells, SolidCells};
-pub use solver::{FluidSums, Params, Solver, SolverState, equilibrium};
+pub use solver::{FluidSums, Params, Solver, SolverState, SolverStateView, equilibrium};
 pub use streaming::Isa;

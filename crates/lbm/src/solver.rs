@@ -104,6 +104,42 @@ pub struct SolverState {
     pub populations: Vec<Real>,
 }
 
+/// A [`SolverState`] borrowed from its solver ([`Solver::state_view`]): it serialises
+/// exactly as the exported state does (the same fields, in order; the populations as
+/// one sequence), without copying the populations — a checkpoint of a large lattice
+/// then needs no second copy of them in memory.
+#[derive(Clone, Copy)]
+pub struct SolverStateView<'a> {
+    step: u64,
+    swapped: bool,
+    /// The 19 stored direction slices, each `n` long.
+    slices: [&'a [Real]; Q],
+}
+
+impl serde::Serialize for SolverStateView<'_> {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::{SerializeSeq, SerializeStruct};
+        struct Populations<'b>(&'b [&'b [Real]; Q]);
+        impl serde::Serialize for Populations<'_> {
+            fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+                let n: usize = self.0.iter().map(|d| d.len()).sum();
+                let mut seq = s.serialize_seq(Some(n))?;
+                for d in self.0 {
+                    for v in d.iter() {
+                        seq.serialize_element(v)?;
+                    }
+                }
+                seq.end()
+            }
+        }
+        let mut st = serializer.serialize_struct("SolverState", 3)?;
+        st.serialize_field("step", &self.step)?;
+        st.serialize_field("swapped", &self.swapped)?;
+        st.serialize_field("populations", &Populations(&self.slices))?;
+        st.end()
+    }
+}
+
 /// A D3Q19 lattice-Boltzmann solver on a fixed geometry.
 pub struct Solver {
     geometry: Geometry,
@@ -146,6 +182,11 @@ impl Solver {
     pub fn with_pool(mut self, pool: Arc<rayon::ThreadPool>) -> Self {
         self.pool = Some(pool);
         self
+    }
+
+    /// The pool it runs in, if not rayon's global one.
+    pub fn pool(&self) -> Option<&Arc<rayon::ThreadPool>> {
+        self.pool.as_ref()
     }
 
     /// Forces an instruction set for the vector path (for tests and benchmarks).
@@ -197,6 +238,18 @@ impl Solver {
             step: self.step,
             swapped: self.swapped,
             populations,
+        }
+    }
+
+    /// [`Solver::export_state`] borrowed: serialises as it, without the copy.
+    pub fn state_view(&self) -> SolverStateView<'_> {
+        let n = self.geometry.len();
+        let stride = self.f.stride();
+        let raw = self.f.as_slice();
+        SolverStateView {
+            step: self.step,
+            swapped: self.swapped,
+            slices: std::array::from_fn(|a| &raw[a * stride..a * stride + n]),
         }
     }
 
