@@ -25,9 +25,12 @@ pub enum Column<'a> {
     U8(&'a str, &'a [u8]),
 }
 
-/// The longest a published `results.h5` lags behind the working copy while rows are
-/// appended.
+/// The shortest time between two publications of `results.h5` while rows are appended;
+/// a large file waits longer ([`PUBLISH_COST_FACTOR`]).
 pub const PUBLISH_INTERVAL: Duration = Duration::from_secs(2);
+/// A publication waits at least this many times as long as the last one took, so that
+/// copying a large file (snapshots) costs at most a tenth of the run's time.
+pub const PUBLISH_COST_FACTOR: u32 = 10;
 
 /// An open results file.
 pub struct ResultsFile {
@@ -37,6 +40,8 @@ pub struct ResultsFile {
     /// Where it is published.
     published: PathBuf,
     last_publish: Option<Instant>,
+    /// How long the last publication took.
+    publish_cost: Duration,
     series: Vec<(String, hdf5::Dataset)>,
     time: Option<hdf5::Dataset>,
     rows: usize,
@@ -59,6 +64,7 @@ impl ResultsFile {
             path: work.clone(),
             published: path.to_path_buf(),
             last_publish: None,
+            publish_cost: Duration::ZERO,
             series: Vec::new(),
             time: None,
             rows: 0,
@@ -95,6 +101,7 @@ impl ResultsFile {
             path: work,
             published: path.to_path_buf(),
             last_publish: None,
+            publish_cost: Duration::ZERO,
             series: Vec::new(),
             time,
             rows,
@@ -115,6 +122,7 @@ impl ResultsFile {
     /// Publishes the working copy now: flushed, copied to a temporary sibling of the
     /// published file, synced, renamed over it.
     pub fn publish(&mut self) -> Result<(), RunError> {
+        let t0 = Instant::now();
         self.file.flush().map_err(|err| io_err(&self.path, err))?;
         let work = self.path.clone();
         let tmp = self.published.with_extension("h5.tmp");
@@ -125,15 +133,15 @@ impl ResultsFile {
         std::fs::rename(&tmp, &self.published).map_err(|err| io_err(&self.published, err))?;
         crate::checkpoint::sync_dir(&self.published);
         self.last_publish = Some(Instant::now());
+        self.publish_cost = t0.elapsed();
         Ok(())
     }
 
-    /// Publishes when the last publication is older than [`PUBLISH_INTERVAL`].
+    /// Publishes when the last publication is older than [`PUBLISH_INTERVAL`] and than
+    /// [`PUBLISH_COST_FACTOR`] times what it took.
     pub fn publish_due(&mut self) -> Result<(), RunError> {
-        if self
-            .last_publish
-            .is_none_or(|t| t.elapsed() >= PUBLISH_INTERVAL)
-        {
+        let wait = PUBLISH_INTERVAL.max(self.publish_cost * PUBLISH_COST_FACTOR);
+        if self.last_publish.is_none_or(|t| t.elapsed() >= wait) {
             self.publish()?;
         }
         Ok(())
