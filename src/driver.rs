@@ -147,10 +147,9 @@ pub fn resume(case: Option<&Case>, opts: &RunOptions) -> Result<RunOutcome, RunE
         }
         None => stored,
     };
-    let loaded = checkpoint::read(&path)?;
     let out = OutputDir::existing(dir);
     out.write_case(&case.source)?;
-    execute(&case, opts, &out, Some(loaded))
+    execute(&case, opts, &out, Some(&path))
 }
 
 /// The keys (dotted paths) whose values differ between two case texts, `[checkpoint]`
@@ -207,7 +206,7 @@ fn execute(
     case: &Case,
     opts: &RunOptions,
     out: &OutputDir,
-    resumed: Option<checkpoint::Loaded>,
+    resumed: Option<&std::path::Path>,
 ) -> Result<RunOutcome, RunError> {
     let pool = thread_pool(opts.threads)?;
     let threads = pool
@@ -233,7 +232,19 @@ fn execute(
             None,
             None,
         ),
-        Some(c) => {
+        Some(path) => {
+            // The checkpoint is read once the model is built, so that what is left of
+            // the memory is known: the state is held beside the engine while imported.
+            let need = std::fs::metadata(path).map_or(0, |m| m.len());
+            let available = crate::case::available_memory_bytes();
+            if need > available {
+                return Err(RunError::Resume(format!(
+                    "reading the checkpoint needs {:.3} GB of memory beside the run's lattice, and {:.3} GB are left once it is built (LBDEM_MAX_MEMORY overrides this figure); free memory or resume on a larger machine",
+                    need as f64 / 1e9,
+                    available as f64 / 1e9
+                )));
+            }
+            let c = checkpoint::read(path)?;
             model.engine_mut().import_state(&c.state)?;
             model.restore_extra(&c.extra)?;
             if !c.results.is_empty() {
