@@ -18,7 +18,7 @@ use bincode::Options;
 use serde::Serialize;
 use serde::de::DeserializeOwned;
 
-use crate::engine::{State, StateView};
+use crate::engine::State;
 use crate::error::RunError;
 use crate::output::io_err;
 
@@ -103,7 +103,7 @@ pub(crate) fn write(
     path: &Path,
     header: &Header,
     position: &Position,
-    state: &StateView<'_>,
+    state: &(impl Serialize + ?Sized),
     extra: &[u8],
     results: Option<&Path>,
 ) -> Result<(), RunError> {
@@ -256,6 +256,7 @@ mod tests {
             let mut sim = Simulation::new(&case, Some(1)).unwrap();
             sim.step(3).unwrap();
             let view = encode(&sim.engine().state_view());
+            let _: &crate::engine::StateView<'_> = &sim.engine().state_view();
             assert_eq!(view, encode(&sim.export_state()), "{}", case.kind());
             let back: State = decode(&view).unwrap();
             assert!(back == sim.export_state(), "{}", case.kind());

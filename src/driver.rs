@@ -363,7 +363,22 @@ impl Checkpointer {
         results: &mut ResultsFile,
         position: &Position,
     ) -> Result<(), RunError> {
-        let steps = model.engine().steps();
+        let view = model.engine().state_view();
+        let extra = model.extra_state();
+        let at = (model.engine().steps(), model.time());
+        self.save_state(&view, &extra, at, results, position)
+    }
+
+    /// Writes a checkpoint of `state` (at `(steps, time)`) with `extra` and the
+    /// results as they are.
+    fn save_state(
+        &mut self,
+        state: &impl serde::Serialize,
+        extra: &[u8],
+        (steps, time): (u64, f64),
+        results: &mut ResultsFile,
+        position: &Position,
+    ) -> Result<(), RunError> {
         self.sequence += 1;
         let header = checkpoint::Header {
             format: checkpoint::FORMAT,
@@ -372,19 +387,11 @@ impl Checkpointer {
             case_toml: self.case_toml.clone(),
             case_path: self.case_path.clone(),
             steps,
-            time_s: model.time(),
+            time_s: time,
             wall_time_s: self.prior_wall + self.started.elapsed().as_secs_f64(),
             sequence: self.sequence,
         };
-        let state = model.engine().state_view();
-        checkpoint::write(
-            &self.path,
-            &header,
-            position,
-            &state,
-            &model.extra_state(),
-            results.flushed()?,
-        )?;
+        checkpoint::write(&self.path, &header, position, state, extra, results.flushed()?)?;
         results.publish()?;
         self.last = Instant::now();
         self.last_step = steps;
@@ -393,10 +400,20 @@ impl Checkpointer {
     }
 }
 
+/// The state at the last check that passed the guards (`checkpoint.last_good`).
+struct Good {
+    state: crate::engine::State,
+    extra: Vec<u8>,
+    at: (u64, f64),
+    position: Position,
+}
+
 /// Steps `model` by its schedule: batches up to the next check (every
 /// `check_interval` steps from the start; a stop request ends a batch at once), then
 /// the guards, a time-series row (and a snapshot), the progress, a checkpoint when due,
-/// and the steady-state and end tests. `start`: where a resumed run stood.
+/// and the steady-state and end tests. `start`: where a resumed run stood. With
+/// `checkpoint.last_good`, a run stopped by its guards or a solver writes the state of
+/// its last good check as its final checkpoint.
 pub(crate) fn drive(
     model: &mut dyn Model,
     results: &mut ResultsFile,
@@ -406,6 +423,52 @@ pub(crate) fn drive(
     mut saver: Option<&mut Checkpointer>,
     start: Option<Position>,
 ) -> Result<RunStats, RunError> {
+    let keep = saver
+        .as_ref()
+        .is_some_and(|s| s.enabled && s.policy.last_good);
+    let mut good: Option<Good> = None;
+    let driven = drive_steps(
+        model,
+        results,
+        progress,
+        stop,
+        stop_at,
+        saver.as_deref_mut(),
+        start,
+        keep.then_some(&mut good),
+    );
+    match driven {
+        Err(e) if !matches!(e, RunError::Output { .. }) => {
+            if let (Some(s), Some(g)) = (saver, good) {
+                // The error is what the user hears; a failed write leaves the older one.
+                let _ = s.save_state(&g.state, &g.extra, g.at, results, &g.position);
+            }
+            Err(e)
+        }
+        other => other,
+    }
+}
+
+fn drive_steps(
+    model: &mut dyn Model,
+    results: &mut ResultsFile,
+    progress: &Progress,
+    stop: &AtomicBool,
+    stop_at: Option<u64>,
+    mut saver: Option<&mut Checkpointer>,
+    start: Option<Position>,
+    mut good: Option<&mut Option<Good>>,
+) -> Result<RunStats, RunError> {
+    let mut remember = |model: &dyn Model, position: Position| {
+        if let Some(g) = good.as_deref_mut() {
+            *g = Some(Good {
+                state: model.engine().export_state(),
+                extra: model.extra_state(),
+                at: (model.engine().steps(), model.time()),
+                position,
+            });
+        }
+    };
     let schedule = model.schedule();
     let steps0 = model.engine().steps();
     let mut pos = start.unwrap_or(Position {
@@ -465,6 +528,9 @@ pub(crate) fn drive(
     if start.is_none() && schedule.record_initial {
         let (monitor, rows) = look(model, results, 0, &mut stats)?;
         (pos.last_monitor, pos.rows) = (monitor, rows as u64);
+        remember(model, pos);
+    } else if start.is_some() {
+        remember(model, pos);
     }
     while model.engine().steps() < schedule.max_steps {
         let next = (pos.last_check + schedule.check_interval).min(schedule.max_steps);
@@ -503,6 +569,7 @@ pub(crate) fn drive(
             rows: rows as u64,
             ..pos
         };
+        remember(model, pos);
         if stats.done {
             break;
         }

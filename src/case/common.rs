@@ -164,6 +164,11 @@ pub struct CheckpointSection {
     /// A checkpoint when the run is stopped; true by default.
     #[serde(default = "default_true")]
     pub on_stop: bool,
+    /// Keep a copy of the state at every check that passes the guards, and write it as
+    /// the final checkpoint when the run goes unstable or a solver stops it; false by
+    /// default (a copy of the populations: 152 more bytes per cell).
+    #[serde(default)]
+    pub last_good: bool,
 }
 
 fn default_checkpoint_minutes() -> f64 {
@@ -179,6 +184,7 @@ impl Default for CheckpointSection {
             every_steps: None,
             every_minutes: default_checkpoint_minutes(),
             on_stop: true,
+            last_good: false,
         }
     }
 }
@@ -490,7 +496,13 @@ pub fn available_memory_bytes() -> u64 {
 /// memory exceeds what the machine has ([`available_memory_bytes`]), naming `key`
 /// (the spacing) and the fix.
 pub(crate) fn lattice_fits(ctx: &Context, key: &str, value: f64, dims: [usize; 3]) -> Result<(), CaseError> {
-    let bytes = lattice_bytes(dims);
+    let copy = if ctx.flag("checkpoint.last_good") { 19 * 8 } else { 0 };
+    let bytes = lattice_bytes(dims).and_then(|b| {
+        dims.iter()
+            .try_fold(1usize, |n, &d| n.checked_mul(d))?
+            .checked_mul(copy)?
+            .checked_add(b)
+    });
     let (limit, source) = memory_limit(ctx)?;
     match bytes {
         Some(b) if (b as u64) <= limit => Ok(()),

@@ -268,6 +268,24 @@ impl<'a> Context<'a> {
     }
 
     /// An invalid-value error for the dotted `key`, with its line when present.
+    /// The boolean at a dotted key path of the case; false when absent.
+    pub(crate) fn flag(&self, key: &str) -> bool {
+        let Ok(table) = toml::from_str::<toml::Table>(self.source) else {
+            return false;
+        };
+        let mut v = match key.split('.').next().and_then(|k| table.get(k)) {
+            Some(v) => v,
+            None => return false,
+        };
+        for seg in key.split('.').skip(1) {
+            match v.get(seg) {
+                Some(x) => v = x,
+                None => return false,
+            }
+        }
+        v.as_bool().unwrap_or(false)
+    }
+
     /// The number at a dotted key path of the case (integer or real), if there is one.
     pub(crate) fn number(&self, key: &str) -> Option<f64> {
         let table: toml::Table = toml::from_str(self.source).ok()?;

@@ -265,9 +265,9 @@ fn a_kill_at_any_moment_leaves_readable_files() {
     assert!(seen.0 >= kills / 2 && seen.1 >= 1, "kills that found files: {seen:?}");
 }
 
-/// Resuming with a changed case, from a damaged checkpoint or from a folder without one
-/// is refused with what is wrong; `[checkpoint]` may change, and --force resumes a
-/// changed case.
+/// Resuming with a changed case, from a checkpoint of another version, from a damaged
+/// checkpoint or from a folder without one is refused with what is wrong;
+/// `[checkpoint]` may change, and --force resumes a changed case.
 #[test]
 fn resuming_refuses_a_changed_case_or_a_broken_checkpoint() {
     let _io = crate::io_lock();
@@ -297,6 +297,22 @@ fn resuming_refuses_a_changed_case_or_a_broken_checkpoint() {
     assert!(e.contains("does not start as an lbdem checkpoint"), "{e}");
     let e = lbdem::resume(None, &opts(&dir.path().join("none"), 2)).unwrap_err().to_string();
     assert!(e.contains("is not a run's output directory"), "{e}");
+    // Another version: refused unless forced.
+    let version = env!("CARGO_PKG_VERSION").as_bytes();
+    let at = saved
+        .windows(version.len())
+        .position(|w| w == version)
+        .expect("the header holds the version");
+    let mut other = saved.clone();
+    other[at..at + version.len()].copy_from_slice(&vec![b'9'; version.len()]);
+    std::fs::write(&ck, &other).unwrap();
+    let e = lbdem::resume(None, &opts(&out, 2)).unwrap_err().to_string();
+    let nines = String::from_utf8(vec![b'9'; version.len()]).unwrap();
+    assert!(
+        e.contains(&format!("was written by lbdem {nines}, this is lbdem {}", env!("CARGO_PKG_VERSION")))
+            && e.contains("pass --force"),
+        "{e}"
+    );
     std::fs::write(&ck, &saved).unwrap();
     lbdem::resume(Some(&recheck), &opts(&out, 2)).unwrap();
     assert_eq!(summary(&out)["steps"], 300);
@@ -348,4 +364,19 @@ fn an_unphysical_state_stops_naming_the_particle_and_keeps_the_last_checkpoint()
     let rows = datasets(&out.join("results.h5"))["/timeseries/time_s"].len();
     assert!(rows as u64 > header.steps, "{rows} rows");
     assert!(!out.join("results.h5.part").exists());
+    // checkpoint.last_good: no periodic checkpoint, but the state of the last check that
+    // passed is written when the guards stop the run; it resumes (to the same stop).
+    let text = format!(
+        "{}\n[checkpoint]\nevery_minutes = 0.0\nlast_good = true\n",
+        fast.replace("output_interval = 1.0e-4", "output_interval = 2.0e-7")
+    );
+    let case = Case::parse(&text, None).unwrap();
+    let out = dir.path().join("last_good");
+    let e = lbdem::run(&case, &opts(&out, 1)).unwrap_err().to_string();
+    let step: u64 = e["solver stopped at step ".len()..].split(':').next().unwrap().parse().unwrap();
+    let header = lbdem::checkpoint::verify(&out.join("checkpoint.lbdem")).unwrap();
+    assert!(header.steps < step && step - header.steps <= 2, "{} / {step}: {e}", header.steps);
+    assert!(e.contains(&format!("the last checkpoint (step {}) is kept", header.steps)), "{e}");
+    let again = lbdem::resume(None, &opts(&out, 1)).unwrap_err().to_string();
+    assert!(again.starts_with(&format!("solver stopped at step {step}:")), "{again}");
 }
