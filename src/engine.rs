@@ -28,6 +28,7 @@ pub enum State {
 /// state, small beside them, is exported). A checkpoint is written from it.
 #[derive(serde::Serialize)]
 #[serde(rename = "State")]
+#[allow(clippy::large_enum_variant)] // a transient value, made once per checkpoint
 pub enum StateView<'a> {
     /// [`State::Fluid`].
     Fluid(lbm::SolverStateView<'a>),
