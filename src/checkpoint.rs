@@ -20,7 +20,7 @@ use serde::de::DeserializeOwned;
 
 use crate::engine::State;
 use crate::error::RunError;
-use crate::output::io_err;
+use crate::output::{io_err, sync_and_rename};
 
 /// Name of the checkpoint in a run's output directory.
 pub const CHECKPOINT_FILE: &str = "checkpoint.lbdem";
@@ -130,25 +130,8 @@ pub(crate) fn write(
         None => w.write_all(&0u64.to_le_bytes()).map_err(|x| e(&x))?,
     }
     w.write_all(END).map_err(|x| e(&x))?;
-    let file = w.into_inner().map_err(|x| e(&x))?;
-    file.sync_all().map_err(|x| e(&x))?;
-    drop(file);
-    std::fs::rename(&tmp, path).map_err(|x| io_err(path, x))?;
-    sync_dir(path);
-    Ok(())
-}
-
-/// Syncs the directory of `path` (so that a rename survives a crash); best effort.
-pub(crate) fn sync_dir(path: &Path) {
-    if let Some(dir) = path.parent()
-        && let Ok(d) = File::open(if dir.as_os_str().is_empty() {
-            Path::new(".")
-        } else {
-            dir
-        })
-    {
-        let _ = d.sync_all();
-    }
+    drop(w.into_inner().map_err(|x| e(&x))?);
+    sync_and_rename(&tmp, path)
 }
 
 fn open(path: &Path) -> Result<(BufReader<File>, u64), RunError> {
@@ -256,7 +239,6 @@ mod tests {
             let mut sim = Simulation::new(&case, Some(1)).unwrap();
             sim.step(3).unwrap();
             let view = encode(&sim.engine().state_view());
-            let _: &crate::engine::StateView<'_> = &sim.engine().state_view();
             assert_eq!(view, encode(&sim.export_state()), "{}", case.kind());
             let back: State = decode(&view).unwrap();
             assert!(back == sim.export_state(), "{}", case.kind());

@@ -274,6 +274,7 @@ fn execute(
         sequence: prior.as_ref().map_or(0, |h| h.sequence),
         enabled: !opts.stop.load(Ordering::Relaxed),
         written: None,
+        good: None,
     };
     let driven = drive(
         model.as_mut(),
@@ -287,6 +288,9 @@ fn execute(
     let stats = match driven {
         Ok(s) => s,
         Err(mut e) => {
+            if !matches!(e, RunError::Output { .. }) {
+                saver.save_good(&mut results);
+            }
             // What was written stays readable; the last checkpoint, if any, is kept.
             let _ = results.close();
             if let (RunError::Unstable { hint, .. }, Some(step)) = (&mut e, saver.written) {
@@ -343,6 +347,8 @@ pub(crate) struct Checkpointer {
     enabled: bool,
     /// The step of the last checkpoint written by this run.
     written: Option<u64>,
+    /// The last good state, kept with `checkpoint.last_good`.
+    good: Option<Good>,
 }
 
 impl Checkpointer {
@@ -354,6 +360,28 @@ impl Checkpointer {
             && (p.every_steps.is_some_and(|n| step - self.last_step >= n)
                 || (p.every_minutes > 0.0
                     && self.last.elapsed().as_secs_f64() >= 60.0 * p.every_minutes))
+    }
+
+    /// With `checkpoint.last_good`, keeps a copy of `model`'s state at a check that
+    /// passed the guards (`position`).
+    fn remember(&mut self, model: &dyn Model, position: Position) {
+        if self.enabled && self.policy.last_good {
+            self.good = Some(Good {
+                state: model.engine().export_state(),
+                extra: model.extra_state(),
+                at: (model.engine().steps(), model.time()),
+                position,
+            });
+        }
+    }
+
+    /// Writes the kept last good state as the final checkpoint of a run its guards or
+    /// a solver stopped; best effort (the run's error is what the user hears, and a
+    /// failed write leaves the older checkpoint).
+    fn save_good(&mut self, results: &mut ResultsFile) {
+        if let Some(g) = self.good.take() {
+            let _ = self.save_state(&g.state, &g.extra, g.at, results, &g.position);
+        }
     }
 
     /// Writes the checkpoint of `model` at `position`, with the results as they are.
@@ -411,9 +439,7 @@ struct Good {
 /// Steps `model` by its schedule: batches up to the next check (every
 /// `check_interval` steps from the start; a stop request ends a batch at once), then
 /// the guards, a time-series row (and a snapshot), the progress, a checkpoint when due,
-/// and the steady-state and end tests. `start`: where a resumed run stood. With
-/// `checkpoint.last_good`, a run stopped by its guards or a solver writes the state of
-/// its last good check as its final checkpoint.
+/// and the steady-state and end tests. `start`: where a resumed run stood.
 pub(crate) fn drive(
     model: &mut dyn Model,
     results: &mut ResultsFile,
@@ -423,52 +449,6 @@ pub(crate) fn drive(
     mut saver: Option<&mut Checkpointer>,
     start: Option<Position>,
 ) -> Result<RunStats, RunError> {
-    let keep = saver
-        .as_ref()
-        .is_some_and(|s| s.enabled && s.policy.last_good);
-    let mut good: Option<Good> = None;
-    let driven = drive_steps(
-        model,
-        results,
-        progress,
-        stop,
-        stop_at,
-        saver.as_deref_mut(),
-        start,
-        keep.then_some(&mut good),
-    );
-    match driven {
-        Err(e) if !matches!(e, RunError::Output { .. }) => {
-            if let (Some(s), Some(g)) = (saver, good) {
-                // The error is what the user hears; a failed write leaves the older one.
-                let _ = s.save_state(&g.state, &g.extra, g.at, results, &g.position);
-            }
-            Err(e)
-        }
-        other => other,
-    }
-}
-
-fn drive_steps(
-    model: &mut dyn Model,
-    results: &mut ResultsFile,
-    progress: &Progress,
-    stop: &AtomicBool,
-    stop_at: Option<u64>,
-    mut saver: Option<&mut Checkpointer>,
-    start: Option<Position>,
-    mut good: Option<&mut Option<Good>>,
-) -> Result<RunStats, RunError> {
-    let mut remember = |model: &dyn Model, position: Position| {
-        if let Some(g) = good.as_deref_mut() {
-            *g = Some(Good {
-                state: model.engine().export_state(),
-                extra: model.extra_state(),
-                at: (model.engine().steps(), model.time()),
-                position,
-            });
-        }
-    };
     let schedule = model.schedule();
     let steps0 = model.engine().steps();
     let mut pos = start.unwrap_or(Position {
@@ -528,9 +508,11 @@ fn drive_steps(
     if start.is_none() && schedule.record_initial {
         let (monitor, rows) = look(model, results, 0, &mut stats)?;
         (pos.last_monitor, pos.rows) = (monitor, rows as u64);
-        remember(model, pos);
-    } else if start.is_some() {
-        remember(model, pos);
+    }
+    if (start.is_some() || schedule.record_initial)
+        && let Some(s) = saver.as_deref_mut()
+    {
+        s.remember(model, pos);
     }
     while model.engine().steps() < schedule.max_steps {
         let next = (pos.last_check + schedule.check_interval).min(schedule.max_steps);
@@ -569,7 +551,9 @@ fn drive_steps(
             rows: rows as u64,
             ..pos
         };
-        remember(model, pos);
+        if let Some(s) = saver.as_deref_mut() {
+            s.remember(model, pos);
+        }
         if stats.done {
             break;
         }

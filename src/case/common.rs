@@ -461,14 +461,15 @@ pub const BASE_BYTES: usize = 16_000_000;
 /// and [`BASE_BYTES`] (saturating at `usize::MAX`). docs/errors.md ("Memory") gives
 /// the measured peaks it is checked against.
 pub fn estimated_memory_bytes(dims: [usize; 3]) -> usize {
-    lattice_bytes(dims).unwrap_or(usize::MAX)
+    lattice_bytes(dims, 0).unwrap_or(usize::MAX)
 }
 
-/// [`estimated_memory_bytes`], `None` where it overflows `usize`.
-fn lattice_bytes(dims: [usize; 3]) -> Option<usize> {
+/// [`estimated_memory_bytes`] with `extra` more bytes per cell, `None` where it
+/// overflows `usize`.
+fn lattice_bytes(dims: [usize; 3], extra: usize) -> Option<usize> {
     dims.iter()
         .try_fold(1usize, |n, &d| n.checked_mul(d))?
-        .checked_mul(BYTES_PER_CELL)?
+        .checked_mul(BYTES_PER_CELL + extra)?
         .checked_add(BASE_BYTES)
 }
 
@@ -496,13 +497,13 @@ pub fn available_memory_bytes() -> u64 {
 /// memory exceeds what the machine has ([`available_memory_bytes`]), naming `key`
 /// (the spacing) and the fix.
 pub(crate) fn lattice_fits(ctx: &Context, key: &str, value: f64, dims: [usize; 3]) -> Result<(), CaseError> {
-    let copy = if ctx.flag("checkpoint.last_good") { 19 * 8 } else { 0 };
-    let bytes = lattice_bytes(dims).and_then(|b| {
-        dims.iter()
-            .try_fold(1usize, |n, &d| n.checked_mul(d))?
-            .checked_mul(copy)?
-            .checked_add(b)
-    });
+    // `checkpoint.last_good` keeps a copy of the populations.
+    let copy = if ctx.value("checkpoint.last_good").and_then(|v| v.as_bool()) == Some(true) {
+        19 * 8
+    } else {
+        0
+    };
+    let bytes = lattice_bytes(dims, copy);
     let (limit, source) = memory_limit(ctx)?;
     match bytes {
         Some(b) if (b as u64) <= limit => Ok(()),
@@ -523,7 +524,8 @@ pub(crate) fn lattice_fits(ctx: &Context, key: &str, value: f64, dims: [usize; 3
 /// The memory a run may take (bytes) and how to say it: `run.max_memory` when the case
 /// gives it (checked to be a positive number of bytes), else what the machine has.
 fn memory_limit(ctx: &Context) -> Result<(u64, String), CaseError> {
-    if let Some(v) = ctx.number("run.max_memory") {
+    let number = |v: toml::Value| v.as_float().or_else(|| v.as_integer().map(|i| i as f64));
+    if let Some(v) = ctx.value("run.max_memory").and_then(number) {
         if !(v.is_finite() && v > 0.0) {
             return Err(ctx.invalid(
                 "run.max_memory",

@@ -268,32 +268,15 @@ impl<'a> Context<'a> {
     }
 
     /// An invalid-value error for the dotted `key`, with its line when present.
-    /// The boolean at a dotted key path of the case; false when absent.
-    pub(crate) fn flag(&self, key: &str) -> bool {
-        let Ok(table) = toml::from_str::<toml::Table>(self.source) else {
-            return false;
-        };
-        let mut v = match key.split('.').next().and_then(|k| table.get(k)) {
-            Some(v) => v,
-            None => return false,
-        };
-        for seg in key.split('.').skip(1) {
-            match v.get(seg) {
-                Some(x) => v = x,
-                None => return false,
-            }
-        }
-        v.as_bool().unwrap_or(false)
-    }
-
-    /// The number at a dotted key path of the case (integer or real), if there is one.
-    pub(crate) fn number(&self, key: &str) -> Option<f64> {
+    /// The value at a dotted key path of the case (`run.max_memory`), if there is one.
+    pub(crate) fn value(&self, key: &str) -> Option<toml::Value> {
         let table: toml::Table = toml::from_str(self.source).ok()?;
-        let mut v = table.get(key.split('.').next()?)?;
-        for seg in key.split('.').skip(1) {
+        let mut segments = key.split('.');
+        let mut v = table.get(segments.next()?)?;
+        for seg in segments {
             v = v.get(seg)?;
         }
-        v.as_float().or_else(|| v.as_integer().map(|i| i as f64))
+        Some(v.clone())
     }
 
     pub(crate) fn invalid(&self, key: &str, value: String, reason: String) -> CaseError {

@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 
 use hdf5::types::VarLenUnicode;
 
-use super::{io_err, working_path};
+use super::{io_err, sync_and_rename, working_path};
 use crate::error::RunError;
 use crate::units::Units;
 
@@ -127,11 +127,7 @@ impl ResultsFile {
         let work = self.path.clone();
         let tmp = self.published.with_extension("h5.tmp");
         std::fs::copy(&work, &tmp).map_err(|err| io_err(&tmp, err))?;
-        std::fs::File::open(&tmp)
-            .and_then(|f| f.sync_all())
-            .map_err(|err| io_err(&tmp, err))?;
-        std::fs::rename(&tmp, &self.published).map_err(|err| io_err(&self.published, err))?;
-        crate::checkpoint::sync_dir(&self.published);
+        sync_and_rename(&tmp, &self.published)?;
         self.last_publish = Some(Instant::now());
         self.publish_cost = t0.elapsed();
         Ok(())
@@ -160,12 +156,7 @@ impl ResultsFile {
         file.flush().map_err(|err| io_err(&path, err))?;
         drop((series, time));
         drop(file);
-        std::fs::File::open(&path)
-            .and_then(|f| f.sync_all())
-            .map_err(|err| io_err(&path, err))?;
-        std::fs::rename(&path, &published).map_err(|err| io_err(&published, err))?;
-        crate::checkpoint::sync_dir(&published);
-        Ok(())
+        sync_and_rename(&path, &published)
     }
 
     fn string_attr(&self, name: &str, value: &str) -> Result<(), RunError> {

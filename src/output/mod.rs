@@ -108,6 +108,26 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), RunError> {
     std::fs::rename(&tmp, path).map_err(|e| io_err(path, e))
 }
 
+/// Syncs `tmp`, renames it over `path` and syncs the directory, so that after a crash
+/// `path` is the old file or the new one, whole.
+pub(crate) fn sync_and_rename(tmp: &Path, path: &Path) -> Result<(), RunError> {
+    std::fs::File::open(tmp)
+        .and_then(|f| f.sync_all())
+        .map_err(|e| io_err(tmp, e))?;
+    std::fs::rename(tmp, path).map_err(|e| io_err(path, e))?;
+    // The directory entry too; best effort (not every file system syncs directories).
+    if let Some(dir) = path.parent()
+        && let Ok(d) = std::fs::File::open(if dir.as_os_str().is_empty() {
+            Path::new(".")
+        } else {
+            dir
+        })
+    {
+        let _ = d.sync_all();
+    }
+    Ok(())
+}
+
 /// Writes `bytes` to `path` and syncs it.
 pub(crate) fn write_synced(path: &Path, bytes: &[u8]) -> Result<(), RunError> {
     use std::io::Write as _;
