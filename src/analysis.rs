@@ -91,6 +91,23 @@ fn read_contacts(g: &hdf5::Group, path: &Path) -> Result<Vec<Contact>, RunError>
         .collect())
 }
 
+/// The `network_*` time-series row of one snapshot: its metrics, and the changes since
+/// the snapshot before it (zeros for the first). The in-run series
+/// ([`crate::snapshots`]) and `lbdem network` write the same row.
+pub fn network_row(m: &Metrics, e: Option<&Evolution>) -> Vec<(String, f64)> {
+    let mut row: Vec<(String, f64)> = m
+        .scalars()
+        .into_iter()
+        .map(|(name, v)| (format!("network_{name}"), v))
+        .collect();
+    let count = |f: &dyn Fn(&Evolution) -> usize| e.map_or(0.0, |e| f(e) as f64);
+    row.push(("network_ruptures".into(), count(&|e| e.ruptures())));
+    row.push(("network_reorganisations".into(), count(&|e| e.reorganisations())));
+    row.push(("network_new_contacts".into(), count(&|e| e.new_contacts.len())));
+    row.push(("network_lost_contacts".into(), count(&|e| e.lost_contacts.len())));
+    row
+}
+
 /// Reads every contact snapshot of a results file.
 #[cfg(feature = "hdf5")]
 pub fn read_snapshots(path: &Path) -> Result<Vec<Snapshot>, RunError> {
@@ -201,32 +218,13 @@ fn write_series(path: &Path, r: &NetworkReport) -> Result<PathBuf, RunError> {
         r.snapshots.iter().map(|s| s.1).collect(),
     )];
     for (k, m) in r.metrics.iter().enumerate() {
-        for (i, (name, v)) in m.scalars().into_iter().enumerate() {
+        for (i, (name, v)) in network_row(m, r.evolution[k].as_ref()).into_iter().enumerate() {
             if k == 0 {
-                columns.push((format!("network_{name}"), Vec::new()));
+                columns.push((name, Vec::new()));
             }
             columns[i + 1].1.push(v);
         }
     }
-    let counts = |f: &dyn Fn(&Evolution) -> usize| -> Vec<f64> {
-        r.evolution
-            .iter()
-            .map(|e| e.as_ref().map_or(0.0, |e| f(e) as f64))
-            .collect()
-    };
-    columns.push(("network_ruptures".into(), counts(&|e| e.ruptures())));
-    columns.push((
-        "network_reorganisations".into(),
-        counts(&|e| e.reorganisations()),
-    ));
-    columns.push((
-        "network_new_contacts".into(),
-        counts(&|e| e.new_contacts.len()),
-    ));
-    columns.push((
-        "network_lost_contacts".into(),
-        counts(&|e| e.lost_contacts.len()),
-    ));
     for (name, values) in columns {
         if ts.link_exists(&name) {
             ts.unlink(&name).map_err(e)?;

@@ -581,6 +581,41 @@ pub(crate) fn drive(
     Ok(stats)
 }
 
+/// Steps `model` as [`drive`] would by its steady-state schedule — checks every
+/// `check_interval` steps, the guards, steady when the monitored value's relative
+/// change falls below the tolerance, at most `max_steps` — but with no results file,
+/// progress or checkpoint: for a solve inside another run (a sand-production
+/// sample's permeability). Returns the last monitored value and the steps taken; the
+/// same steps and value as `lbdem run` of the same case.
+pub(crate) fn converge(model: &mut dyn Model, stop: &AtomicBool) -> Result<(f64, u64, bool), RunError> {
+    let schedule = model.schedule();
+    let mut last: Option<f64> = None;
+    let mut value = f64::NAN;
+    let mut converged = false;
+    while model.engine().steps() < schedule.max_steps && !stop.load(Ordering::Relaxed) {
+        let next = (model.engine().steps() + schedule.check_interval).min(schedule.max_steps);
+        while model.engine().steps() < next {
+            model.engine_mut().advance()?;
+            model.after_step();
+        }
+        model.engine_mut().refresh();
+        let sums = model.engine().solver().map(Solver::fluid_sums);
+        check(model, sums.as_ref())?;
+        let obs = model.observe(sums.as_ref(), schedule.check_interval)?;
+        let Some(v) = obs.monitor else { break };
+        value = v;
+        if let Some(l) = last {
+            let change = (v - l).abs() / v.abs().max(f64::MIN_POSITIVE);
+            if schedule.tolerance.is_some_and(|tol| change < tol) {
+                converged = true;
+                break;
+            }
+        }
+        last = Some(v);
+    }
+    Ok((value, model.engine().steps(), converged))
+}
+
 /// The numerical guards: a non-finite fluid or particle state, a lattice Mach number
 /// above the limit. Returns the Mach number (0 without a lattice).
 pub(crate) fn check(model: &dyn Model, sums: Option<&lbm::FluidSums>) -> Result<f64, RunError> {
@@ -811,10 +846,20 @@ pub(crate) fn write_fluid(
     solver: &Solver,
     units: &Units,
 ) -> Result<(), RunError> {
+    write_fluid_in(results, "fluid", solver, units)
+}
+
+/// [`write_fluid`] as the group `group` (e.g. a snapshot's `snapshots/<step>/fluid`).
+pub(crate) fn write_fluid_in(
+    results: &ResultsFile,
+    group: &str,
+    solver: &Solver,
+    units: &Units,
+) -> Result<(), RunError> {
     use rayon::prelude::*;
     let g = solver.geometry();
     let [_, _, nz] = g.dims();
-    results.write_fluid_planes(g.dims(), |x, velocity, density, solid| {
+    results.write_fluid_planes(group, g.dims(), |x, velocity, density, solid| {
         let mut fill = || {
             velocity
                 .par_chunks_mut(3 * nz)

@@ -15,6 +15,7 @@ pub mod kinds;
 pub mod output;
 pub mod reference;
 pub mod simulation;
+pub mod snapshots;
 pub mod structure;
 pub mod units;
 

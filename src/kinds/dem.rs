@@ -168,6 +168,9 @@ pub struct DemCase {
     pub walls: Vec<WallEntry>,
     /// Duration and output.
     pub run: DemRunSection,
+    /// Snapshot interval, network metrics and ParaView files (`[snapshots]`).
+    #[serde(default)]
+    pub snapshots: crate::snapshots::SnapshotSection,
     /// When the run saves its state (`[checkpoint]`, read by [`crate::Case`]).
     #[serde(default)]
     pub checkpoint: crate::case::CheckpointSection,
@@ -175,6 +178,7 @@ pub struct DemCase {
 
 impl DemCase {
     fn validate(&self, ctx: &Context) -> Result<DemSetup, CaseError> {
+        self.snapshots.validate(ctx, &["interval"])?;
         self.material.validate(ctx)?;
         if let Some(s) = &self.sample {
             s.validate(ctx)?;
@@ -432,6 +436,7 @@ impl Kind for DemCase {
         Ok(Box::new(DemModel {
             case: self.clone(),
             sys: setup.system(env.pool)?,
+            recorder: crate::snapshots::Recorder::new(&self.snapshots),
         }))
     }
 }
@@ -462,6 +467,19 @@ const WALL_STRESS: [&str; 8] = [
 struct DemModel {
     case: DemCase,
     sys: DemSystem,
+    recorder: crate::snapshots::Recorder,
+}
+
+impl DemModel {
+    /// Steps between snapshots: `snapshots.interval` rounded to whole output intervals
+    /// (every output interval by default).
+    fn snapshot_steps(&self) -> u64 {
+        let s = self.schedule();
+        let every = self.case.snapshots.interval.map_or(1, |t| {
+            ((t / (s.check_interval as f64 * self.sys.params.dt)).round() as u64).max(1)
+        });
+        every * s.check_interval
+    }
 }
 
 impl Model for DemModel {
@@ -524,12 +542,23 @@ impl Model for DemModel {
             ..Observation::default()
         })
     }
-    /// `/snapshots/<step>/…`, readable by `lbdem network`.
-    fn snapshot(&self, results: &ResultsFile) -> Result<(), RunError> {
-        let sys = &self.sys;
-        let group = format!("snapshots/{:09}/", sys.steps);
-        write_dem_state(results, &group, sys)?;
-        results.set_group_attr(group.trim_end_matches('/'), "time_s", sys.time)
+    /// `/snapshots/<step>/…` (readable by `lbdem network`), the network row and the
+    /// ParaView files, every `snapshots.interval` (and at the end).
+    fn snapshot(&mut self, results: &mut ResultsFile) -> Result<(), RunError> {
+        let steps = self.sys.steps;
+        if steps % self.snapshot_steps() != 0 && steps != self.schedule().max_steps {
+            return Ok(());
+        }
+        let time = self.sys.time;
+        self.recorder.take(results, steps, time, &self.sys)?;
+        Ok(())
+    }
+    fn extra_state(&self) -> Vec<u8> {
+        crate::checkpoint::encode(&self.recorder.state)
+    }
+    fn restore_extra(&mut self, bytes: &[u8]) -> Result<(), RunError> {
+        self.recorder.state = crate::checkpoint::decode(bytes)?;
+        Ok(())
     }
     fn finish(
         &mut self,

@@ -138,8 +138,9 @@ pub trait Model: Send + Sync {
     fn restore_extra(&mut self, _bytes: &[u8]) -> Result<(), RunError> {
         Ok(())
     }
-    /// Writes a snapshot at a check (only where [`Schedule::snapshots`]).
-    fn snapshot(&self, _results: &ResultsFile) -> Result<(), RunError> {
+    /// Called at every check where [`Schedule::snapshots`], after its row: the kind
+    /// writes a snapshot when one is due (and its logs).
+    fn snapshot(&mut self, _results: &mut ResultsFile) -> Result<(), RunError> {
         Ok(())
     }
     /// Writes the final output and returns the kind's own summary entries.

@@ -149,6 +149,9 @@ pub struct PackingCase {
     pub compaction: CompactionSection,
     /// Bonds (none when absent).
     pub bonds: Option<BondsSection>,
+    /// ParaView files of the packing (`snapshots.paraview`; docs/paraview.md).
+    #[serde(default)]
+    pub snapshots: crate::snapshots::SnapshotSection,
     /// When the run saves its state (`[checkpoint]`, read by [`crate::Case`]).
     #[serde(default)]
     pub checkpoint: crate::case::CheckpointSection,
@@ -158,6 +161,7 @@ impl PackingCase {
     fn validate(&self, ctx: &Context) -> Result<(), CaseError> {
         self.material.validate(ctx)?;
         self.sample.validate(ctx)?;
+        self.snapshots.validate(ctx, &[])?;
         let c = &self.compaction;
         if !(c.stress > 0.0) {
             return Err(ctx.invalid(
@@ -335,6 +339,12 @@ impl Model for PackingModel {
         write_dem_state(results, "", sys)?;
         write_spheres_csv(&out.file("spheres.csv"), sys)?;
         write_lammps_data(&out.file("lammps.data"), sys)?;
+        crate::snapshots::Recorder::new(&case.snapshots).paraview_frame(
+            out.path(),
+            packing.steps,
+            sys.time,
+            sys,
+        )?;
         let lo = sys.walls[0]
             .point
             .x

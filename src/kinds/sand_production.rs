@@ -24,10 +24,11 @@ use crate::case::{
     CollisionName, Context, CouplingSection, Derived, DistributionName, LatticeSection, cells,
     positive,
 };
-use crate::driver::{RunStats, lattice_solver, write_fluid};
+use crate::driver::{RunStats, lattice_solver, write_fluid, write_fluid_in};
 use crate::engine::Engine;
 use crate::error::{CaseError, RunError};
 use crate::output::{OutputDir, ResultsFile, write_dem_records, write_dem_state};
+use crate::snapshots::{FluidFields, Recorder, SnapshotSection};
 use crate::units::Units;
 
 /// `[domain]`: the box of the fluid and the sample in it (m).
@@ -501,6 +502,9 @@ pub struct SandProductionCase {
     pub coupling: CouplingSection,
     /// Run control.
     pub run: SandRun,
+    /// Snapshots, network metrics, the sample's permeability, ParaView files.
+    #[serde(default)]
+    pub snapshots: SnapshotSection,
     /// When the run saves its state (`[checkpoint]`, read by [`crate::Case`]).
     #[serde(default)]
     pub checkpoint: crate::case::CheckpointSection,
@@ -620,6 +624,15 @@ impl SandProductionCase {
         }
         self.grains.validate(ctx)?;
         self.coupling.validate(ctx)?;
+        self.snapshots.validate(
+            ctx,
+            &[
+                "interval",
+                "fluid_every",
+                "permeability_every",
+                "permeability_tolerance",
+            ],
+        )?;
         let g = &self.grains;
         if d.sample_length > d.length - 4.0 * l.dx {
             return Err(ctx.invalid(
@@ -1067,6 +1080,9 @@ impl Kind for SandProductionCase {
             prepared: prepared.summary,
             track: Track::default(),
             length: len,
+            recorder: Recorder::new(&self.snapshots),
+            pool: env.pool.cloned(),
+            structure_seconds: 0.0,
         };
         model.set_areas();
         model.initial_mass = model.sys.dem.particles.mass.iter().sum();
@@ -1257,6 +1273,11 @@ struct Track {
     inflow: f64,
     /// `outflow` and the time at the previous row.
     outflow_row: (f64, f64),
+    /// The sample's absolute permeability (m²) at its first and last evaluation.
+    structure_k0: Option<f64>,
+    structure_k: Option<f64>,
+    /// Mass of the largest bonded cluster (the sample) at the first row (kg).
+    sample_mass0: Option<f64>,
 }
 
 /// A sand-production run.
@@ -1270,9 +1291,175 @@ struct SandModel {
     prepared: Map<String, Value>,
     track: Track,
     length: f64,
+    /// The snapshots.
+    recorder: Recorder,
+    /// The run's thread pool, for the sample's permeability solves.
+    pool: Option<std::sync::Arc<rayon::ThreadPool>>,
+    /// Wall time spent in the permeability solves (s), for the summary.
+    structure_seconds: f64,
 }
 
+/// Snapshots by default per run (`snapshots.interval` = duration / 10).
+const DEFAULT_SNAPSHOTS: f64 = 10.0;
+/// The fluid with every n-th snapshot by default.
+const DEFAULT_FLUID_EVERY: u64 = 5;
+/// The sample's permeability with every n-th snapshot by default.
+const DEFAULT_PERMEABILITY_EVERY: u64 = 2;
+/// Default tolerance of the permeability's steady state.
+const DEFAULT_PERMEABILITY_TOLERANCE: f64 = 1e-5;
+/// τ of the permeability solves (TRT with Λ = 3/16: k does not depend on it).
+const STRUCTURE_TAU: f64 = 1.0;
+/// The folder of the structures in the output directory.
+pub const STRUCTURES_DIR: &str = "structures";
+
 impl SandModel {
+    /// Lattice steps between snapshots: `snapshots.interval` in whole output intervals.
+    fn snapshot_steps(&self) -> u64 {
+        let (_, check) = self.case.run.steps(self.setup.units.dt);
+        let interval = self
+            .case
+            .snapshots
+            .interval
+            .unwrap_or(self.case.run.duration / DEFAULT_SNAPSHOTS);
+        let every = ((interval / (check as f64 * self.setup.units.dt)).round() as u64).max(1);
+        every * check
+    }
+
+    /// The sample's structure at this moment as a `permeability` case (docs/
+    /// sand_production.md, "The sample's permeability"): the grains of the sample region
+    /// `[x₀, L]` (x₀ the upstream face on the lattice) and their mirror images about
+    /// the outlet plane, in the periodic box `[x₀, 2L − x₀] × [0, W_y] × [0, W_z]` (the
+    /// lateral walls' positions). Writes `structures/structure_<name>.csv` and
+    /// `.toml` in `out`; returns the case file's path.
+    fn write_structure(&self, out: &std::path::Path, name: &str) -> Result<std::path::PathBuf, RunError> {
+        use std::fmt::Write as _;
+        let dx = self.setup.units.dx;
+        let len = self.length;
+        let half = (((len - self.upstream_x()) / dx).round() as i64).max(2) as f64;
+        let x0 = len - half * dx;
+        let wl = &self.sys.dem.walls;
+        let [ly, lz] = self.walls.lateral;
+        let ny = ((wl[ly].point.y / dx).round() as i64).max(4) as f64;
+        let nz = ((wl[lz].point.z / dx).round() as i64).max(4) as f64;
+        let p = &self.sys.dem.particles;
+        let mut csv = String::from("x,y,z,r\n");
+        for i in 0..p.len() {
+            let c = p.position[i];
+            if c.x >= x0 && c.x <= len {
+                let _ = writeln!(csv, "{},{},{},{}", c.x, c.y, c.z, p.radius[i]);
+                let _ = writeln!(csv, "{},{},{},{}", 2.0 * len - c.x, c.y, c.z, p.radius[i]);
+            }
+        }
+        let dir = out.join(STRUCTURES_DIR);
+        std::fs::create_dir_all(&dir).map_err(|e| crate::output::io_err(&dir, e))?;
+        let csv_name = format!("structure_{name}.csv");
+        crate::output::write_atomic(&dir.join(&csv_name), csv.as_bytes())?;
+        let tol = self
+            .case
+            .snapshots
+            .permeability_tolerance
+            .unwrap_or(DEFAULT_PERMEABILITY_TOLERANCE);
+        let f = &self.case.fluid;
+        let text = format!(
+            "# The sand-production sample at snapshot {name} (t = {t} s), mirrored about the\n\
+             # outlet plane and periodic: its absolute permeability (docs/sand_production.md).\n\
+             kind = \"permeability\"\n\n\
+             [fluid]\ndensity = {rho}\ndynamic_viscosity = {mu}\n\n\
+             [lattice]\ndx = {dx}\ntau = {tau}\ncollision = \"trt\"\n\n\
+             [structure]\ntype = \"spheres\"\nfile = \"{csv_name}\"\n\
+             box_min = [{x0}, 0.0, 0.0]\nbox_max = [{x1}, {y1}, {z1}]\n\n\
+             [run]\ntolerance = {tol}\ncheck_interval = 100\nmax_steps = 200000\n",
+            t = self.time(),
+            rho = f.density,
+            mu = f.dynamic_viscosity,
+            tau = STRUCTURE_TAU,
+            x1 = x0 + 2.0 * half * dx,
+            y1 = ny * dx,
+            z1 = nz * dx,
+        );
+        let path = dir.join(format!("structure_{name}.toml"));
+        crate::output::write_atomic(&path, text.as_bytes())?;
+        Ok(path)
+    }
+
+    /// The absolute permeability (m²) of the structure case at `path`, solved here as
+    /// `lbdem run` would, and its voxel porosity.
+    fn solve_structure(&self, path: &std::path::Path) -> Result<(f64, f64, u64, bool), RunError> {
+        let case = crate::Case::load(path).map_err(|e| RunError::State(format!(
+            "the sample's structure {}: {e}",
+            path.display()
+        )))?;
+        let stop = std::sync::atomic::AtomicBool::new(false);
+        let progress = crate::driver::Progress::hidden();
+        let mut model = case.kind.build(&Build {
+            pool: self.pool.as_ref(),
+            stop: &stop,
+            progress: &progress,
+            restoring: false,
+        })?;
+        let (k, steps, converged) = crate::driver::converge(model.as_mut(), &stop)?;
+        let units = *model.units().expect("a lattice");
+        let porosity = model
+            .engine()
+            .solver()
+            .map_or(f64::NAN, |s| {
+                let g = s.geometry();
+                (0..g.len()).filter(|&i| g.is_fluid(i)).count() as f64 / g.len() as f64
+            });
+        Ok((units.area_to_si(k), porosity, steps, converged))
+    }
+
+    /// Takes a snapshot when one is due: every `snapshots.interval`, and at the end.
+    fn take_snapshot(&mut self, results: &mut ResultsFile) -> Result<(), RunError> {
+        let steps = self.sys.steps();
+        let last = steps >= self.schedule().max_steps;
+        if steps % self.snapshot_steps() != 0 && !last {
+            return Ok(());
+        }
+        let index = self.recorder.state.count;
+        let t = self.time();
+        let taken = self.recorder.take(results, steps, t, &self.sys.dem)?;
+        let name = taken.name;
+        let snaps = &self.case.snapshots;
+        let fluid_every = snaps.fluid_every.unwrap_or(DEFAULT_FLUID_EVERY);
+        if index % fluid_every == 0 || last {
+            let s = &self.setup;
+            write_fluid_in(results, &format!("snapshots/{name}/fluid"), &self.sys.lbm, &s.units)?;
+            let gamma = self.sys.coupler.solid_fraction_field();
+            results.write_field(&format!("snapshots/{name}/fluid"), "solid_fraction", s.dims, &gamma)?;
+            if self.recorder.paraview {
+                let fields = FluidFields::of(&self.sys.lbm, &s.units, Some(&gamma));
+                let dx = s.units.dx;
+                let origin = self.sys.coupler.params().origin;
+                self.recorder
+                    .write_fluid(results.dir(), &name, t, s.dims, origin, dx, &fields)?;
+            }
+        }
+        let every = snaps.permeability_every.unwrap_or(DEFAULT_PERMEABILITY_EVERY);
+        if every > 0 && (index % every == 0 || last) {
+            let clock = std::time::Instant::now();
+            let path = self.write_structure(results.dir(), &name)?;
+            let (k, porosity, steps, converged) = self.solve_structure(&path)?;
+            self.structure_seconds += clock.elapsed().as_secs_f64();
+            let tr = &mut self.track;
+            tr.structure_k0.get_or_insert(k);
+            let ratio = k / tr.structure_k0.unwrap_or(k);
+            tr.structure_k = Some(k);
+            results.append_to(
+                "structure_time_s",
+                t,
+                &[
+                    ("structure_permeability_m2", k),
+                    ("structure_permeability_ratio", ratio),
+                    ("structure_porosity", porosity),
+                    ("structure_steps", steps as f64),
+                    ("structure_converged", f64::from(u8::from(converged))),
+                ],
+            )?;
+        }
+        Ok(())
+    }
+
     /// x of the sample's upstream face: the wall's, or the rearmost grain's back.
     fn upstream_x(&self) -> f64 {
         match self.walls.upstream {
@@ -1488,6 +1675,10 @@ impl Model for SandModel {
             }
         }
         let dem = &self.sys.dem;
+        let fragments = dem::Fragments::of(&dem.particles, &dem.bonds);
+        let sample_mass = fragments.masses.first().copied().unwrap_or(0.0);
+        tr.sample_mass0.get_or_insert(sample_mass);
+        let tr = &self.track;
         let intact = dem.bonds.iter().filter(|b| b.intact).count();
         let shear = dem
             .breaks
@@ -1539,6 +1730,14 @@ impl Model for SandModel {
                     .fold(0.0, f64::max),
             ),
             ("max_mach", mach),
+            ("sample_mass_kg", sample_mass),
+            ("detached_mass_kg", tr.sample_mass0.unwrap_or(sample_mass) - sample_mass),
+            ("loose_mass_kg", fragments.detached_mass()),
+            ("loose_count", fragments.detached_count() as f64),
+            (
+                "fragment_count",
+                fragments.sizes.len().saturating_sub(1) as f64,
+            ),
         ];
         let done = run.stop_at_steady && tr.steady_at.is_some();
         Ok(Observation {
@@ -1558,12 +1757,27 @@ impl Model for SandModel {
     /// resumed run does not prepare the sample again).
     fn extra_state(&self) -> Vec<u8> {
         let prepared = serde_json::to_string(&self.prepared).expect("a JSON map serialises");
-        crate::checkpoint::encode(&(&self.track, self.initial_mass, self.substeps, prepared))
+        crate::checkpoint::encode(&(
+            &self.track,
+            self.initial_mass,
+            self.substeps,
+            prepared,
+            &self.recorder.state,
+            self.structure_seconds,
+        ))
     }
     fn restore_extra(&mut self, bytes: &[u8]) -> Result<(), RunError> {
-        let (track, initial_mass, substeps, prepared): (Track, f64, u32, String) =
-            crate::checkpoint::decode(bytes)?;
+        let (track, initial_mass, substeps, prepared, recorder, seconds): (
+            Track,
+            f64,
+            u32,
+            String,
+            crate::snapshots::RecorderState,
+            f64,
+        ) = crate::checkpoint::decode(bytes)?;
         self.track = track;
+        self.recorder.state = recorder;
+        self.structure_seconds = seconds;
         self.initial_mass = initial_mass;
         self.substeps = substeps;
         self.sys.substeps = substeps;
@@ -1582,9 +1796,11 @@ impl Model for SandModel {
         self.track.inflow += q * dt;
     }
 
-    /// The logs of produced grains and broken bonds, rewritten at every row.
-    fn snapshot(&self, results: &ResultsFile) -> Result<(), RunError> {
-        write_dem_records(results, &self.sys.dem)
+    /// The logs of produced grains and broken bonds, rewritten at every row, and a
+    /// snapshot when one is due.
+    fn snapshot(&mut self, results: &mut ResultsFile) -> Result<(), RunError> {
+        write_dem_records(results, &self.sys.dem)?;
+        self.take_snapshot(results)
     }
 
     fn finish(
@@ -1641,6 +1857,32 @@ impl Model for SandModel {
             "permeability_ratio".into(),
             json!(tr.k0.filter(|_| tr.k.is_finite()).map(|k0| tr.k / k0)),
         );
+        let fragments = dem::Fragments::of(&sys.dem.particles, &sys.dem.bonds);
+        let sample_mass = fragments.masses.first().copied().unwrap_or(0.0);
+        m.insert(
+            "detached_mass_kg".into(),
+            json!(tr.sample_mass0.unwrap_or(sample_mass) - sample_mass),
+        );
+        m.insert("loose_mass_kg".into(), json!(fragments.detached_mass()));
+        m.insert("loose_count".into(), json!(fragments.detached_count()));
+        m.insert(
+            "fragment_count".into(),
+            json!(fragments.sizes.len().saturating_sub(1)),
+        );
+        m.insert(
+            "structure_permeability_initial_m2".into(),
+            json!(tr.structure_k0),
+        );
+        m.insert("structure_permeability_final_m2".into(), json!(tr.structure_k));
+        m.insert(
+            "structure_permeability_ratio".into(),
+            json!(tr.structure_k0.zip(tr.structure_k).map(|(a, b)| b / a)),
+        );
+        m.insert(
+            "structure_permeability_seconds".into(),
+            json!(self.structure_seconds),
+        );
+        m.insert("snapshots".into(), json!(self.recorder.state.count));
         m.insert("sample_min_x_m".into(), json!(self.upstream_x()));
         m.insert("tau".into(), json!(s.tau));
         m.insert("substeps".into(), json!(self.substeps));

@@ -134,6 +134,9 @@ pub struct SettlingSphereCase {
     /// Run control.
     #[serde(default)]
     pub run: SettlingRun,
+    /// ParaView files of the final state (`snapshots.paraview`; docs/paraview.md).
+    #[serde(default)]
+    pub snapshots: crate::snapshots::SnapshotSection,
     /// When the run saves its state (`[checkpoint]`, read by [`crate::Case`]).
     #[serde(default)]
     pub checkpoint: crate::case::CheckpointSection,
@@ -179,6 +182,7 @@ pub fn schiller_naumann_speed(d: f64, rho_p: f64, rho_f: f64, nu: f64, g: f64) -
 
 impl SettlingSphereCase {
     fn validate(&self, ctx: &Context) -> Result<SettlingSetup, CaseError> {
+        self.snapshots.validate(ctx, &[])?;
         self.fluid.validate(ctx)?;
         self.lattice.validate(ctx)?;
         self.material.validate(ctx)?;
@@ -595,17 +599,23 @@ impl Model for SettlingModel {
     fn finish(
         &mut self,
         results: &ResultsFile,
-        _: &OutputDir,
+        out: &OutputDir,
         _: &RunStats,
     ) -> Result<Map<String, Value>, RunError> {
         let (case, s, sys, t) = (&self.case, &self.setup, &self.sys, self.track);
         write_fluid(results, &sys.lbm, &s.units)?;
-        results.write_field(
-            "fluid",
-            "solid_fraction",
-            s.dims,
-            &sys.coupler.solid_fraction_field(),
-        )?;
+        let gamma = sys.coupler.solid_fraction_field();
+        results.write_field("fluid", "solid_fraction", s.dims, &gamma)?;
+        let mut recorder = crate::snapshots::Recorder::new(&case.snapshots);
+        if recorder.paraview {
+            let step = sys.steps();
+            let time = self.time();
+            recorder.paraview_frame(out.path(), step, time, &sys.dem)?;
+            let fields = crate::snapshots::FluidFields::of(&sys.lbm, &s.units, Some(&gamma));
+            let name = crate::snapshots::snapshot_name(step);
+            let origin = sys.coupler.params().origin;
+            recorder.write_fluid(out.path(), &name, time, s.dims, origin, s.units.dx, &fields)?;
+        }
         write_dem_state(results, "", &sys.dem)?;
         let (x, v, _) = self.sample();
         let speed = v.norm();

@@ -42,10 +42,21 @@ pub struct ResultsFile {
     last_publish: Option<Instant>,
     /// How long the last publication took.
     publish_cost: Duration,
+    /// The appendable tables: the main one (`time_s`) first, then e.g. the network's
+    /// (`network_time_s`), each with its own time column.
+    tables: Vec<Table>,
+}
+
+/// Time series that grow a row at a time, sharing a time column of `/timeseries`.
+struct Table {
+    time_name: String,
+    time: hdf5::Dataset,
     series: Vec<(String, hdf5::Dataset)>,
-    time: Option<hdf5::Dataset>,
     rows: usize,
 }
+
+/// The main table's time column.
+const MAIN_TIME: &str = "time_s";
 
 impl ResultsFile {
     /// Creates the file with its root attributes and `/units` (its working copy, then
@@ -65,9 +76,7 @@ impl ResultsFile {
             published: path.to_path_buf(),
             last_publish: None,
             publish_cost: Duration::ZERO,
-            series: Vec::new(),
-            time: None,
-            rows: 0,
+            tables: Vec::new(),
         };
         this.string_attr("lbdem_version", env!("CARGO_PKG_VERSION"))?;
         this.string_attr("kind", kind)?;
@@ -94,23 +103,36 @@ impl ResultsFile {
         let work = working_path(path);
         let e = |err: hdf5::Error| io_err(&work, err);
         let file = hdf5::File::open_rw(&work).map_err(e)?;
-        let time = file.dataset("timeseries/time_s").ok();
-        let rows = time.as_ref().map_or(0, |d| d.size());
         Ok(Self {
             file,
             path: work,
             published: path.to_path_buf(),
             last_publish: None,
             publish_cost: Duration::ZERO,
-            series: Vec::new(),
-            time,
-            rows,
+            tables: Vec::new(),
         })
     }
 
-    /// Time-series rows written.
+    /// The output directory (the published file's).
+    pub fn dir(&self) -> &Path {
+        self.published.parent().unwrap_or(Path::new(""))
+    }
+
+    /// Rows of the main time series (`time_s`) written.
     pub fn rows(&self) -> usize {
-        self.rows
+        self.table_rows(MAIN_TIME)
+    }
+
+    /// Rows written of the table whose time column is `time_name` (those of a reopened
+    /// file included).
+    pub fn table_rows(&self, time_name: &str) -> usize {
+        match self.tables.iter().find(|t| t.time_name == time_name) {
+            Some(t) => t.rows,
+            None => self
+                .file
+                .dataset(&format!("timeseries/{time_name}"))
+                .map_or(0, |d| d.size()),
+        }
     }
 
     /// The working copy, flushed: what a checkpoint embeds.
@@ -149,12 +171,11 @@ impl ResultsFile {
             file,
             path,
             published,
-            series,
-            time,
+            tables,
             ..
         } = self;
         file.flush().map_err(|err| io_err(&path, err))?;
-        drop((series, time));
+        drop(tables);
         drop(file);
         sync_and_rename(&path, &published)
     }
@@ -173,54 +194,100 @@ impl ResultsFile {
     /// Appends one row: `time_s` and one value per named series (the same names, in
     /// the same order, at every call), then flushes (and publishes when due).
     pub fn append(&mut self, time_s: f64, values: &[(&str, f64)]) -> Result<(), RunError> {
+        self.append_to(MAIN_TIME, time_s, values)
+    }
+
+    /// Appends one row to the table of `/timeseries` whose time column is `time_name`
+    /// (e.g. `network_time_s` beside `network_*` series, at their own times): the same
+    /// names in the same order at every call. A reopened file's series are found by
+    /// name.
+    pub fn append_to(
+        &mut self,
+        time_name: &str,
+        time: f64,
+        values: &[(&str, f64)],
+    ) -> Result<(), RunError> {
         let e = |err: hdf5::Error| io_err(&self.path, err);
-        if self.time.is_none() || (self.series.is_empty() && !values.is_empty()) {
-            // The series of a new file, or those of a reopened one (by name).
-            let g = self.file.group("timeseries").map_err(e)?;
-            let make = |name: &str| match g.dataset(name) {
-                Ok(d) => Ok(d),
-                Err(_) => g.new_dataset::<f64>().chunk(256).shape(0..).create(name),
-            };
-            self.time = Some(make("time_s").map_err(e)?);
-            for (name, _) in values {
-                self.series.push((name.to_string(), make(name).map_err(e)?));
+        let k = match self.tables.iter().position(|t| t.time_name == time_name) {
+            Some(k) => k,
+            None => {
+                let g = self.file.group("timeseries").map_err(e)?;
+                let make = |name: &str| match g.dataset(name) {
+                    Ok(d) => Ok(d),
+                    Err(_) => g.new_dataset::<f64>().chunk(256).shape(0..).create(name),
+                };
+                let time = make(time_name).map_err(e)?;
+                let rows = time.size();
+                let mut series = Vec::with_capacity(values.len());
+                for (name, _) in values {
+                    series.push((name.to_string(), make(name).map_err(e)?));
+                }
+                self.tables.push(Table {
+                    time_name: time_name.to_string(),
+                    time,
+                    series,
+                    rows,
+                });
+                self.tables.len() - 1
             }
-        }
+        };
+        let table = &mut self.tables[k];
         assert_eq!(
             values.len(),
-            self.series.len(),
+            table.series.len(),
             "time-series columns changed"
         );
-        let n = self.rows + 1;
+        let n = table.rows + 1;
         let write = |ds: &hdf5::Dataset, v: f64| -> hdf5::Result<()> {
             ds.resize(n)?;
             ds.write_slice(&[v][..], n - 1..n)
         };
-        write(self.time.as_ref().unwrap(), time_s).map_err(e)?;
-        for ((name, ds), (vname, v)) in self.series.iter().zip(values) {
+        write(&table.time, time).map_err(e)?;
+        for ((name, ds), (vname, v)) in table.series.iter().zip(values) {
             debug_assert_eq!(name, vname);
             write(ds, *v).map_err(e)?;
         }
-        self.rows = n;
+        table.rows = n;
         self.file.flush().map_err(e)?;
         self.publish_due()
     }
 
-    /// Writes (or replaces) the final fluid state, one x-plane at a time so that no
+    /// Creates the groups that hold `path` (`a` and `a/b` of `a/b/c`).
+    fn groups_above(&self, path: &str) -> Result<(), RunError> {
+        let mut prefix = String::new();
+        let parts: Vec<&str> = path.split('/').filter(|p| !p.is_empty()).collect();
+        for part in &parts[..parts.len().saturating_sub(1)] {
+            if !prefix.is_empty() {
+                prefix.push('/');
+            }
+            prefix.push_str(part);
+            if !self.file.link_exists(&prefix) {
+                self.file
+                    .create_group(&prefix)
+                    .map_err(|err| io_err(&self.path, err))?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Writes (or replaces) the fluid state as the group `group` (`fluid` for the final
+    /// one), one x-plane at a time so that no
     /// field of the whole lattice is held: `plane(x, velocity, density, solid)` fills
     /// the plane's velocity (m/s, `(ny, nz, 3)` C order), density (kg/m³, `(ny, nz)`)
     /// and solid flags (1 on non-fluid nodes).
     pub fn write_fluid_planes(
         &self,
+        group: &str,
         dims: [usize; 3],
         mut plane: impl FnMut(usize, &mut [f64], &mut [f64], &mut [u8]),
     ) -> Result<(), RunError> {
         use ndarray::{ArrayView2, ArrayView3, s};
         let e = |err: hdf5::Error| io_err(&self.path, err);
-        if self.file.link_exists("fluid") {
-            self.file.unlink("fluid").map_err(e)?;
+        if self.file.link_exists(group) {
+            self.file.unlink(group).map_err(e)?;
         }
-        let g = self.file.create_group("fluid").map_err(e)?;
+        self.groups_above(group)?;
+        let g = self.file.create_group(group).map_err(e)?;
         let [nx, ny, nz] = dims;
         let velocity = g
             .new_dataset::<f64>()
@@ -305,17 +372,8 @@ impl ResultsFile {
             self.file.unlink(group).map_err(e)?;
         }
         // Intermediate groups of a nested path (e.g. snapshots/000010/particles).
-        let mut prefix = String::new();
-        for part in group.split('/').filter(|p| !p.is_empty()) {
-            if !prefix.is_empty() {
-                prefix.push('/');
-            }
-            prefix.push_str(part);
-            if !self.file.link_exists(&prefix) {
-                self.file.create_group(&prefix).map_err(e)?;
-            }
-        }
-        let g = self.file.group(group).map_err(e)?;
+        self.groups_above(group)?;
+        let g = self.file.create_group(group).map_err(e)?;
         for c in columns {
             match c {
                 Column::F64(name, v, k) => {

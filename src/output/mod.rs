@@ -6,6 +6,7 @@
 //! density, solid}` for the final state; `/timeseries/<name>` beside `/timeseries/time_s`.
 
 mod dem_state;
+pub mod vtk;
 #[cfg(feature = "hdf5")]
 mod hdf5_file;
 #[cfg(feature = "hdf5")]
@@ -62,6 +63,12 @@ impl OutputDir {
                 let p = dir.join(f);
                 if p.exists() {
                     std::fs::remove_file(&p).map_err(|e| io_err(&p, e))?;
+                }
+            }
+            for d in [crate::snapshots::PARAVIEW_DIR, "structures"] {
+                let p = dir.join(d);
+                if p.is_dir() {
+                    std::fs::remove_dir_all(&p).map_err(|e| io_err(&p, e))?;
                 }
             }
         }

@@ -1,6 +1,6 @@
 //! Stand-in for `results.h5` in builds without the `hdf5` feature: writes nothing.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use crate::error::RunError;
 use crate::units::Units;
@@ -16,7 +16,9 @@ pub enum Column<'a> {
 }
 
 /// Does nothing; `summary.json` and the case file are still written.
-pub struct ResultsFile;
+pub struct ResultsFile {
+    dir: PathBuf,
+}
 
 impl ResultsFile {
     /// Warns once that no results file is written.
@@ -25,11 +27,20 @@ impl ResultsFile {
             "warning: built without HDF5; {} is not written",
             path.display()
         );
-        Ok(Self)
+        Ok(Self::at(path))
+    }
+    fn at(path: &Path) -> Self {
+        Self {
+            dir: path.parent().map(Path::to_path_buf).unwrap_or_default(),
+        }
+    }
+    /// The output directory (where the results file would be).
+    pub fn dir(&self) -> &Path {
+        &self.dir
     }
     /// Nothing to reopen.
-    pub fn open_working(_path: &Path) -> Result<Self, RunError> {
-        Ok(Self)
+    pub fn open_working(path: &Path) -> Result<Self, RunError> {
+        Ok(Self::at(path))
     }
     /// None written.
     pub fn rows(&self) -> usize {
@@ -52,8 +63,17 @@ impl ResultsFile {
         Ok(())
     }
     /// No-op.
+    pub fn append_to(&mut self, _n: &str, _t: f64, _v: &[(&str, f64)]) -> Result<(), RunError> {
+        Ok(())
+    }
+    /// Nothing is written.
+    pub fn table_rows(&self, _n: &str) -> usize {
+        0
+    }
+    /// No-op.
     pub fn write_fluid_planes(
         &self,
+        _group: &str,
         _d: [usize; 3],
         _plane: impl FnMut(usize, &mut [f64], &mut [f64], &mut [u8]),
     ) -> Result<(), RunError> {

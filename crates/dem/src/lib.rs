@@ -10,6 +10,7 @@ mod bond;
 pub mod contact;
 mod error;
 mod forces;
+mod fragments;
 mod id_map;
 mod integrate;
 mod material;
@@ -25,6 +26,7 @@ mod wall;
 pub use bond::{Bond, BondParams, BreakMode, BreakRecord};
 pub use error::DemError;
 pub use forces::{ContactRecord, Touching};
+pub use fragments::Fragments;
 pub use material::{Material, PairParams, rayleigh_time_step, restitution_damping};
 pub use neighbor::NeighborList;
 pub use packing::{
