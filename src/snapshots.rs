@@ -149,6 +149,8 @@ impl SnapshotSection {
 pub struct RecorderState {
     /// Snapshots taken.
     pub count: u64,
+    /// The step of the last one.
+    pub last_step: Option<u64>,
     /// The previous snapshot's contacts `(i, j, normal, tangential, bonded)`, for the
     /// ruptures and reorganisations.
     previous: Option<Vec<(u64, u64, f64, f64, bool)>>,
@@ -210,14 +212,19 @@ impl Recorder {
     }
 
     /// Takes a snapshot of `sys` at `step`, `time`: the state into `results.h5`, the
-    /// network row into the time series, the ParaView files.
+    /// network row into the time series, the ParaView files. Nothing (`None`) when the
+    /// last snapshot was of this step already (a run stopped at a snapshot).
     pub fn take(
         &mut self,
         results: &mut ResultsFile,
         step: u64,
         time: f64,
         sys: &DemSystem,
-    ) -> Result<Taken, RunError> {
+    ) -> Result<Option<Taken>, RunError> {
+        if self.state.last_step == Some(step) {
+            return Ok(None);
+        }
+        self.state.last_step = Some(step);
         let name = snapshot_name(step);
         let group = format!("snapshots/{name}");
         crate::output::write_dem_state(results, &format!("{group}/"), sys)?;
@@ -273,11 +280,11 @@ impl Recorder {
             self.write_particles(results.dir(), &name, time, sys, &contacts, threshold, &fragments)?;
         }
         self.state.count += 1;
-        Ok(Taken {
+        Ok(Some(Taken {
             name,
             metrics,
             fragments,
-        })
+        }))
     }
 
     /// ParaView files of `sys` alone (no snapshot in `results.h5`, no network row):

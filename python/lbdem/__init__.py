@@ -383,7 +383,8 @@ def network_metrics(
 
 def to_networkx(contacts: Any):
     """The contact graph as a ``networkx.Graph``: nodes are particle ids, edges carry
-    ``normal_force``, ``tangential_force`` and ``bonded`` where given."""
+    ``normal_force``, ``tangential_force`` and ``bonded`` where given, and the normal
+    force as ``weight`` (Eq. 28's w_ij, what networkx's weighted algorithms read)."""
     import networkx as nx
 
     c = _contact_arrays(contacts)
@@ -394,6 +395,8 @@ def to_networkx(contacts: Any):
         for a in attrs:
             v = np.asarray(c[a][k])
             data[a] = float(np.linalg.norm(v)) if v.ndim else v.item()
+        if "normal_force" in data:
+            data["weight"] = data["normal_force"]
         g.add_edge(int(c["i"][k]), int(c["j"][k]), **data)
     return g
 

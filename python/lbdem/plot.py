@@ -1,9 +1,10 @@
 """Matplotlib figures of lbdem results, redrawn from ``results.h5`` files: the
 settling-sphere history (the paper's Fig. 5a), the cumulative error against Re and
 resolution (Fig. 5b), the degree distribution of a contact network (Figs. 8–9 style),
-the permeability convergence, a 3-D force-chain picture (Fig. 7 style), and of
-sand-production runs the cumulative produced sand (Figs. 11–13) and the sample's
-porosity and permeability against time (Fig. 10a).
+the permeability convergence, a 3-D force-chain picture (Fig. 7), the network's
+evolution (Figs. 8a, 9) and degree distribution (Fig. 8b), and of sand-production
+runs the cumulative produced sand (Figs. 11–13) and the sample's porosity and
+permeability against time (Fig. 10a).
 
 Every function returns the matplotlib Figure; ``savefig`` it (no display needed)."""
 
@@ -66,20 +67,65 @@ def cumulative_error(rows: Iterable[Mapping[str, float]]):
     return fig
 
 
-def degree_distribution(contacts: Mapping[str, np.ndarray]):
-    """Histogram of the contact degree (Figs. 8–9 style)."""
-    from . import _lbdem
-
+def degree_distribution(source, snapshots: Sequence[int] = (0, -1), labels: Optional[Sequence[str]] = None):
+    """Fig. 8b: the degree distribution p(k) of the contact network. `source` is a
+    :class:`Results` of a particle run (then one curve per snapshot index in
+    `snapshots`, from each snapshot's ``network/degree_histogram``) or one contact
+    snapshot (a dict with ``i``, ``j``: a histogram)."""
     plt = _plt()
-    _, deg = _lbdem.degrees(
-        np.ascontiguousarray(contacts["i"], dtype=np.uint64),
-        np.ascontiguousarray(contacts["j"], dtype=np.uint64),
-    )
     fig, ax = plt.subplots(figsize=(5, 3.6))
-    if len(deg):
-        ax.hist(deg, bins=np.arange(deg.max() + 2) - 0.5, density=True)
-    ax.set_xlabel("degree (contacts per particle)")
-    ax.set_ylabel("fraction of particles")
+    if isinstance(source, Results):
+        names = source.snapshots()
+        for n, index in enumerate(snapshots):
+            snap = source.snapshot(index)
+            if "network" in snap:
+                h = np.asarray(snap["network"]["degree_histogram"], dtype=float)
+            else:
+                from . import _lbdem
+
+                c = snap["contacts"]
+                _, deg = _lbdem.degrees(np.ascontiguousarray(c["i"], dtype=np.uint64),
+                                        np.ascontiguousarray(c["j"], dtype=np.uint64))
+                h = np.bincount(deg).astype(float) if len(deg) else np.zeros(1)
+            p = h / max(h.sum(), 1.0)
+            label = labels[n] if labels else f"t = {snap['time_s']:.4g} s ({names[index]})"
+            ax.plot(np.arange(len(p)), p, "o-", label=label)
+        ax.legend(fontsize=8)
+    else:
+        from . import _lbdem
+
+        _, deg = _lbdem.degrees(
+            np.ascontiguousarray(source["i"], dtype=np.uint64),
+            np.ascontiguousarray(source["j"], dtype=np.uint64),
+        )
+        if len(deg):
+            ax.hist(deg, bins=np.arange(deg.max() + 2) - 0.5, density=True)
+    ax.set_xlabel("degree k (contacts per particle)")
+    ax.set_ylabel("p(k)")
+    fig.tight_layout()
+    return fig
+
+
+def network_evolution(results, labels: Optional[Sequence[str]] = None):
+    """Figs. 8a and 9: mean degree, average clustering and mean shortest-path length
+    (over the largest connected component) of the force-chain network against time,
+    one or several runs (their in-run ``network_*`` series)."""
+    plt = _plt()
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.6))
+    shown = [("network_mean_degree", "mean degree ⟨k⟩"),
+             ("network_average_clustering", "average clustering C"),
+             ("network_mean_shortest_path_lcc", "mean shortest path L (hops)")]
+    for k, r in enumerate(_results_list(results)):
+        net = r.network(as_frame=False)
+        if "network_time_s" not in net:
+            raise KeyError(f"{r.file} has no network series (run with snapshots.network = true, or lbdem network)")
+        label = labels[k] if labels else r.folder
+        for ax, (name, _) in zip(axes, shown):
+            ax.plot(net["network_time_s"], net[name], "o-", ms=3, label=label)
+    for ax, (_, ylabel) in zip(axes, shown):
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel(ylabel)
+    axes[0].legend(fontsize=8)
     fig.tight_layout()
     return fig
 
@@ -96,25 +142,50 @@ def permeability_convergence(results: Results):
     return fig
 
 
-def force_chains(particles: Mapping[str, np.ndarray], contacts: Mapping[str, np.ndarray], strong_factor: float = 1.0):
-    """3-D picture of a packing's contact forces (Fig. 7 style): every contact a
-    segment between centres, the strong ones (normal force above `strong_factor` × the
-    mean) thick and dark."""
+def force_chains(source, snapshot=-1, strong_factor: float = 1.0, contacts: Optional[Mapping[str, np.ndarray]] = None):
+    """Fig. 7: 3-D picture of the contact forces, every contact a segment between the
+    centres, the strong ones (normal force above `strong_factor` × the mean) thick and
+    dark, the weak ones thin and light. `source` is a :class:`Results` (then
+    `snapshot` is the snapshot's index, or its name) or the particles of one state
+    (a dict with ``id`` and ``position``) with `contacts` (``i``, ``j``,
+    ``normal_force``)."""
     plt = _plt()
+    if isinstance(source, Results):
+        index = source.snapshots().index(snapshot) if isinstance(snapshot, str) else snapshot
+        if source.snapshots():
+            snap = source.snapshot(index)
+            particles, contacts = snap["particles"], snap["contacts"]
+        else:
+            particles, contacts = source.particles(), source.contacts()
+    else:
+        particles = source
+        if contacts is None:
+            contacts = snapshot  # the older call: force_chains(particles, contacts)
     ids = np.asarray(particles["id"])
     pos = np.asarray(particles["position"])
     where = {int(k): n for n, k in enumerate(ids)}
     f = np.asarray(contacts["normal_force"], dtype=float)
     f = np.linalg.norm(f, axis=1) if f.ndim == 2 else f
-    mean = f.mean() if len(f) else 0.0
+    mean = f[f > 0].mean() if np.any(f > 0) else 0.0
     fig = plt.figure(figsize=(5, 5))
     ax = fig.add_subplot(projection="3d")
+    weak, strong = [], []
     for a, b, fk in zip(contacts["i"], contacts["j"], f):
         if int(a) not in where or int(b) not in where:
             continue
-        p, q = pos[where[int(a)]], pos[where[int(b)]]
-        strong = fk > strong_factor * mean
-        ax.plot(*zip(p, q), color="k" if strong else "0.7", lw=2.0 if strong else 0.5)
+        seg = (pos[where[int(a)]], pos[where[int(b)]])
+        (strong if fk > strong_factor * mean else weak).append(seg)
+    from mpl_toolkits.mplot3d.art3d import Line3DCollection
+
+    if weak:
+        ax.add_collection3d(Line3DCollection(weak, colors="0.75", linewidths=0.5))
+    if strong:
+        ax.add_collection3d(Line3DCollection(strong, colors="k", linewidths=2.0))
+    if len(pos):
+        lo, hi = pos.min(axis=0), pos.max(axis=0)
+        ax.set_xlim(lo[0], hi[0])
+        ax.set_ylim(lo[1], hi[1])
+        ax.set_zlim(lo[2], hi[2])
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_zlabel("z (m)")
@@ -144,8 +215,10 @@ def produced_sand(results, labels: Optional[Sequence[str]] = None, unit: str = "
 
 
 def sample_evolution(results, labels: Optional[Sequence[str]] = None):
-    """Fig. 10a: the sample's porosity and k/k₀ (Darcy, from the pressure drop)
-    against time; k/k₀ is drawn once k₀ is known (the flow has developed)."""
+    """Fig. 10a: the sample's porosity and k/k₀ against time. k/k₀ is the sample's
+    absolute permeability solved in the run on its structure (markers, the paper's
+    definition) when the run recorded it, and the Darcy permeability from the
+    pressure drop (a line, drawn once k₀ is known)."""
     plt = _plt()
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 3.6))
     for k, r in enumerate(_results_list(results)):
@@ -154,11 +227,16 @@ def sample_evolution(results, labels: Optional[Sequence[str]] = None):
         a1.plot(ts["time_s"], ts["porosity"], label=label)
         ratio = np.asarray(ts["permeability_ratio"], dtype=float)
         shown = ratio > 0
-        a2.plot(ts["time_s"][shown], ratio[shown], label=label)
+        a2.plot(ts["time_s"][shown], ratio[shown], label=f"{label}: Darcy (pressure drop)")
+        st = r.structure_permeability(as_frame=False)
+        if "structure_time_s" in st:
+            a2.plot(st["structure_time_s"], st["structure_permeability_ratio"], "o--",
+                    label=f"{label}: structure (periodic solve)")
     a1.set_xlabel("time (s)")
     a1.set_ylabel("porosity")
     a2.set_xlabel("time (s)")
     a2.set_ylabel("k / k₀")
     a1.legend(fontsize=8)
+    a2.legend(fontsize=7)
     fig.tight_layout()
     return fig

@@ -10,6 +10,10 @@ import h5py
 import numpy as np
 
 
+# The tables of /timeseries with their own time column (the rest is the main table).
+_OTHER_TABLES = ("network_", "structure_")
+
+
 class Results:
     """The results of one run: a run folder or its ``results.h5``.
 
@@ -53,11 +57,43 @@ class Results:
             text = f.attrs["case_toml"]
         return Case.from_str(text if isinstance(text, str) else text.decode())
 
-    def timeseries(self, as_frame: Optional[bool] = None):
-        """Every ``/timeseries`` dataset as a dict of 1-D arrays (``time_s`` among them);
-        a pandas DataFrame when pandas is installed (or `as_frame=True`)."""
+    def _table(self, prefix: str, time_name: str, as_frame: Optional[bool]):
         with self._open() as f:
-            data = {k: f["timeseries"][k][:] for k in f["timeseries"]} if "timeseries" in f else {}
+            ts = f["timeseries"] if "timeseries" in f else {}
+            names = [k for k in ts if (k.startswith(prefix) if prefix else not k.startswith(_OTHER_TABLES))]
+            data = {k: ts[k][:] for k in names}
+        return self._frame(data, as_frame)
+
+    def timeseries(self, as_frame: Optional[bool] = None):
+        """The main time series of ``/timeseries`` (a row every output interval) as a
+        dict of 1-D arrays (``time_s`` among them); a pandas DataFrame when pandas is
+        installed (or `as_frame=True`). The network and the sample's permeability have
+        their own times: :meth:`network`, :meth:`structure_permeability`."""
+        return self._table("", "time_s", as_frame)
+
+    def network(self, as_frame: Optional[bool] = None):
+        """The force-chain network of every snapshot (docs/network.md): the
+        ``network_*`` series beside ``network_time_s`` (the in-run metrics of particle
+        runs, or what ``lbdem network`` wrote)."""
+        return self._table("network_", "network_time_s", as_frame)
+
+    def structure_permeability(self, as_frame: Optional[bool] = None):
+        """``sand_production``: the sample's absolute permeability at its snapshots:
+        ``structure_time_s``, ``structure_permeability_m2``,
+        ``structure_permeability_ratio`` (k/k₀), ``structure_porosity``,
+        ``structure_steps``, ``structure_converged``."""
+        return self._table("structure_", "structure_time_s", as_frame)
+
+    def paraview(self, collection: str = "particles") -> str:
+        """Path of a ParaView collection of the run (``particles``, ``contacts``,
+        ``bonds`` or ``fluid``; docs/paraview.md)."""
+        path = os.path.join(self.folder, "paraview", f"{collection}.pvd")
+        if not os.path.exists(path):
+            raise FileNotFoundError(f"{path}: this run wrote no {collection!r} collection")
+        return path
+
+    @staticmethod
+    def _frame(data, as_frame: Optional[bool]):
         if as_frame is None:
             try:
                 import pandas  # noqa: F401
@@ -104,13 +140,14 @@ class Results:
         return self._group("breaks")
 
     def snapshots(self) -> List[str]:
-        """Names of the snapshots in time order (``dem`` runs)."""
+        """Names of the snapshots in time order (``dem`` and ``sand_production`` runs)."""
         with self._open() as f:
             return sorted(f["snapshots"].keys()) if "snapshots" in f else []
 
     def snapshot(self, index: int) -> Dict[str, Dict[str, np.ndarray]]:
         """Snapshot `index` (negative counts from the end) as ``{group: {name: array}}``
-        plus ``time_s``."""
+        (``particles``, ``contacts``, ``bonds``, ``walls``, ``fragments``, ``network``
+        and, with some, ``fluid``) plus ``time_s`` and ``name``."""
         name = self.snapshots()[index]
         out: Dict[str, Any] = {}
         with self._open() as f:
@@ -118,6 +155,7 @@ class Results:
             for g in s:
                 out[g] = {k: s[g][k][...] for k in s[g]}
             out["time_s"] = float(s.attrs.get("time_s", np.nan))
+            out["name"] = name
         return out
 
     def __repr__(self) -> str:

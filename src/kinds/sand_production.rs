@@ -1418,7 +1418,9 @@ impl SandModel {
         }
         let index = self.recorder.state.count;
         let t = self.time();
-        let taken = self.recorder.take(results, steps, t, &self.sys.dem)?;
+        let Some(taken) = self.recorder.take(results, steps, t, &self.sys.dem)? else {
+            return Ok(());
+        };
         let name = taken.name;
         let snaps = &self.case.snapshots;
         let fluid_every = snaps.fluid_every.unwrap_or(DEFAULT_FLUID_EVERY);

@@ -411,6 +411,9 @@ impl ResultsFile {
             Ok(g) => g,
             Err(_) => self.file.create_group(group).map_err(e)?,
         };
+        if g.attr(name).is_ok() {
+            g.delete_attr(name).map_err(e)?;
+        }
         g.new_attr::<f64>()
             .create(name)
             .and_then(|a| a.write_scalar(&value))

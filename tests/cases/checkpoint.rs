@@ -62,7 +62,13 @@ fn assert_same_run(a: &Path, b: &Path, what: &str) {
         assert!(v == &db[k], "{what}: {k} differs");
     }
     let (sa, sb) = (summary(a), summary(b));
-    let own = ["wall_time_s", "threads", "mlups", "resumed_from_step"];
+    let own = [
+        "wall_time_s",
+        "threads",
+        "mlups",
+        "resumed_from_step",
+        "structure_permeability_seconds",
+    ];
     for (k, v) in &sa {
         if !own.contains(&k.as_str()) {
             assert_eq!(sb.get(k), Some(v), "{what}: summary {k}");

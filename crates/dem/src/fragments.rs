@@ -39,11 +39,15 @@ impl Fragments {
                 }
             }
         }
-        // Roots in index order, then ranked by mass (largest first), ties by smallest id.
+        // Roots in id order, then ranked by mass (largest first), ties by smallest id.
         let mut root_of = vec![usize::MAX; n];
         let mut roots: Vec<(Real, u64, usize, usize)> = Vec::new(); // mass, min id, size, root
         let mut slot = vec![usize::MAX; n];
-        for i in 0..n {
+        // In id order, so that a fragment's mass does not depend on where the others'
+        // particles sit in the arrays (a removal reorders them).
+        let mut by_id: Vec<usize> = (0..n).collect();
+        by_id.sort_unstable_by_key(|&i| particles.id[i]);
+        for i in by_id {
             let r = find(&mut parent, i);
             root_of[i] = r;
             if slot[r] == usize::MAX {

@@ -1,0 +1,152 @@
+//! What a sand-production run records at its snapshots: the in-run force-chain network
+//! equals `lbdem network` on the same snapshots, the in-run permeability of the sample
+//! equals the `permeability` kind on the structure it wrote, and the snapshots, the
+//! detached-sand series and the ParaView collections are what docs/output.md and
+//! docs/paraview.md say.
+
+use std::path::Path;
+
+use lbdem::Case;
+
+use crate::cases::sand_production::TINY;
+
+fn series(path: &Path, prefix: &str) -> Vec<(String, Vec<f64>)> {
+    let f = hdf5::File::open(path).unwrap();
+    let ts = f.group("timeseries").unwrap();
+    let mut names: Vec<String> = ts
+        .member_names()
+        .unwrap()
+        .into_iter()
+        .filter(|n| n.starts_with(prefix))
+        .collect();
+    names.sort();
+    names
+        .into_iter()
+        .map(|n| {
+            let v = ts.dataset(&n).unwrap().read_raw::<f64>().unwrap();
+            (n, v)
+        })
+        .collect()
+}
+
+#[test]
+fn the_in_run_network_and_permeability_equal_the_offline_ones() {
+    let _io = crate::io_lock();
+    let text = format!("{TINY}\n[snapshots]\ninterval = 0.0008\nfluid_every = 2\n");
+    let case = Case::parse(&text, None).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let s = crate::run_in(&case, &out, 2);
+    let results = out.join("results.h5");
+
+    // Snapshots every 2 rows (0.0008 s) and at the end; the fluid with every other one.
+    let f = hdf5::File::open(&results).unwrap();
+    let mut names = f.group("snapshots").unwrap().member_names().unwrap();
+    names.sort();
+    let steps = s["steps"].as_u64().unwrap();
+    assert_eq!(names.first().unwrap(), "000000000");
+    assert_eq!(*names.last().unwrap(), format!("{steps:09}"));
+    assert_eq!(names.len() as u64, s["snapshots"].as_u64().unwrap());
+    for (k, n) in names.iter().enumerate() {
+        let g = f.group(&format!("snapshots/{n}")).unwrap();
+        for sub in ["particles", "bonds", "contacts", "walls", "fragments", "network"] {
+            assert!(g.link_exists(sub), "{n}/{sub}");
+        }
+        let with_fluid = k % 2 == 0 || k == names.len() - 1;
+        assert_eq!(g.link_exists("fluid"), with_fluid, "{n}/fluid");
+        // The fragments' masses add up to the grains present.
+        let m: f64 = g.dataset("fragments/mass_kg").unwrap().read_raw::<f64>().unwrap().iter().sum();
+        let p: f64 = g.dataset("particles/mass").unwrap().read_raw::<f64>().unwrap().iter().sum();
+        assert!((m - p).abs() <= 1e-12 * p, "{n}: fragments {m} ≠ grains {p}");
+    }
+    drop(f);
+
+    // The network: the in-run rows are lbdem network's, value for value.
+    let in_run = series(&results, "network_");
+    assert!(in_run.len() > 20, "{} network series", in_run.len());
+    let time = &in_run.iter().find(|(n, _)| n == "network_time_s").unwrap().1;
+    assert_eq!(time.len(), names.len());
+    let copy = dir.path().join("copy.h5");
+    std::fs::copy(&results, &copy).unwrap();
+    let hdf5 = hdf5::File::open_rw(&copy).unwrap();
+    let ts = hdf5.group("timeseries").unwrap();
+    for (n, _) in &in_run {
+        ts.unlink(n).unwrap();
+    }
+    drop((ts, hdf5));
+    lbdem::analysis::analyse(&copy, None, &Default::default()).unwrap();
+    let offline = series(&copy, "network_");
+    assert_eq!(
+        in_run.iter().map(|x| &x.0).collect::<Vec<_>>(),
+        offline.iter().map(|x| &x.0).collect::<Vec<_>>()
+    );
+    for ((n, a), (_, b)) in in_run.iter().zip(&offline) {
+        let (a, b): (Vec<u64>, Vec<u64>) = (
+            a.iter().map(|x| x.to_bits()).collect(),
+            b.iter().map(|x| x.to_bits()).collect(),
+        );
+        assert_eq!(a, b, "{n}: in the run vs lbdem network");
+    }
+    // Something happened between the snapshots: the network changed.
+    let lost = &in_run.iter().find(|(n, _)| n == "network_lost_contacts").unwrap().1;
+    assert!(lost.iter().sum::<f64>() > 0.0, "no contact was lost");
+
+    // The sample's permeability: every in-run value is the permeability kind's on the
+    // structure written, bit for bit.
+    let st = series(&results, "structure_");
+    let get = |n: &str| &st.iter().find(|(m, _)| m == n).unwrap().1;
+    let (t, k) = (get("structure_time_s"), get("structure_permeability_m2"));
+    assert!(t.len() >= 3, "{} permeability evaluations", t.len());
+    assert!(get("structure_converged").iter().all(|&c| c == 1.0));
+    let last = format!("{steps:09}");
+    let toml = out.join("structures").join(format!("structure_{last}.toml"));
+    let kind = crate::run_summary(&Case::load(&toml).unwrap());
+    assert_eq!(
+        kind["permeability_m2"].as_f64().unwrap().to_bits(),
+        k.last().unwrap().to_bits(),
+        "the permeability kind on {}",
+        toml.display()
+    );
+    assert_eq!(
+        s["structure_permeability_final_m2"].as_f64().unwrap().to_bits(),
+        k.last().unwrap().to_bits()
+    );
+    // A loose sand pack: Kozeny–Carman's order of magnitude (1 mm grains, φ ≈ 0.45).
+    assert!(k.iter().all(|&k| k > 1e-10 && k < 1e-8), "{k:?}");
+    let share = s["structure_permeability_seconds"].as_f64().unwrap()
+        / s["wall_time_s"].as_f64().unwrap();
+    eprintln!("permeability: {k:?}, {:.1}% of the run", 100.0 * share);
+
+    // Produced sand by two definitions: what left through the hole is part of what
+    // detached from the sample, unless it was loose from the start.
+    let main = series(&results, "");
+    let col = |n: &str| &main.iter().find(|(m, _)| m == n).unwrap().1;
+    let (sample, detached) = (col("sample_mass_kg"), col("detached_mass_kg"));
+    assert_eq!(detached[0], 0.0);
+    for r in 0..sample.len() {
+        assert_eq!(detached[r], sample[0] - sample[r], "row {r}");
+        if r > 0 {
+            assert!(sample[r] <= sample[r - 1], "the sample grew at row {r}");
+        }
+    }
+    assert_eq!(
+        s["detached_mass_kg"].as_f64().unwrap(),
+        *detached.last().unwrap()
+    );
+
+    // ParaView: one collection per picture, a frame per snapshot (the fluid with some).
+    for (collection, frames) in [
+        ("particles", names.len()),
+        ("contacts", names.len()),
+        ("bonds", names.len()),
+        ("fluid", names.len().div_ceil(2) + usize::from(names.len() % 2 == 0)),
+    ] {
+        let pvd = std::fs::read_to_string(out.join("paraview").join(format!("{collection}.pvd")))
+            .unwrap();
+        assert_eq!(pvd.matches("<DataSet").count(), frames, "{collection}.pvd");
+        for line in pvd.lines().filter(|l| l.contains("<DataSet")) {
+            let file = line.split("file=\"").nth(1).unwrap().split('"').next().unwrap();
+            assert!(out.join("paraview").join(file).exists(), "{file}");
+        }
+    }
+}
