@@ -9,6 +9,13 @@
 //! (`DemSystem::run(substeps)`), each timed in turn; and the whole coupled step
 //! (`CoupledSystem::step`).
 //!
+//! Then what a snapshot adds (issue 16): the force-chain network metrics of the live
+//! contacts (`network::metrics`, every grain a node), and one evaluation of the
+//! sample's absolute permeability (its structure mirrored about the outlet plane and
+//! solved by the `permeability` kind, as the run does: docs/sand_production.md), next
+//! to the cost of the lattice steps between two snapshots (the default interval:
+//! a tenth of the run).
+//!
 //! Environment: `LBDEM_BENCH_REPS=5`, `LBDEM_BENCH_STEPS=5`, `LBDEM_BENCH_THREADS=2`,
 //! `LBDEM_BENCH_CASE` (another case file of kind `sand_production`).
 
@@ -30,6 +37,7 @@ fn main() {
     let prepared = t0.elapsed().as_secs_f64();
     // A few steps first, so that the flow and the first remap have happened.
     sim.step(3).expect("steps");
+    let dt = sim.units().expect("a lattice").dt;
     let sys = sim.coupled_mut().expect("a coupled kind");
     let pool = std::sync::Arc::new(
         rayon::ThreadPoolBuilder::new()
@@ -135,4 +143,108 @@ fn main() {
         1e3 * tw,
         tw / tp
     );
+
+    // What a snapshot adds.
+    let contacts: Vec<network::Contact> = sys
+        .dem
+        .contacts()
+        .into_iter()
+        .map(|c| network::Contact {
+            i: c.i,
+            j: c.j,
+            normal_force: c.normal_force,
+            tangential_force: c.tangential_force,
+            bonded: c.bonded,
+        })
+        .collect();
+    let ids = sys.dem.particles.id.clone();
+    let options = network::NetworkOptions::default();
+    let net: Vec<f64> = (0..reps)
+        .map(|_| {
+            let a = Instant::now();
+            std::hint::black_box(
+                pool.install(|| network::metrics(Some(&ids), &contacts, &options)),
+            );
+            a.elapsed().as_secs_f64()
+        })
+        .collect();
+    let tn = median(net);
+    let dir = tempfile::tempdir().expect("a temporary folder");
+    let (perm, perm_steps, perm_cells) = structure_permeability(&case, sys, dir.path(), threads);
+    let t: toml::Table = toml::from_str(&case.source).expect("the case");
+    let duration = t["run"]["duration"].as_float().expect("run.duration");
+    let run_steps = (duration / dt).ceil();
+    let between = run_steps / 10.0 * tw;
+    println!(
+        "network metrics         {:9.2} ms  ({} grains, {} contacts; {:.2}% of the {:.0} steps between snapshots, {:.1} s)",
+        1e3 * tn,
+        ids.len(),
+        contacts.len(),
+        100.0 * tn / between,
+        run_steps / 10.0,
+        between
+    );
+    println!(
+        "sample permeability     {:9.2} s   ({perm_steps} steps on {perm_cells} cells; {:.1}% of the steps between snapshots; the default evaluates every 2nd snapshot)",
+        perm,
+        100.0 * perm / between
+    );
+}
+
+/// One evaluation of the sample's permeability as the run makes it: the grains of the
+/// sample region and their mirror images about the outlet plane, periodic, solved by
+/// the `permeability` kind. Returns its wall time (s), steps and cells.
+fn structure_permeability(
+    case: &Case,
+    sys: &coupling::CoupledSystem,
+    dir: &std::path::Path,
+    threads: usize,
+) -> (f64, u64, usize) {
+    let t: toml::Table = toml::from_str(&case.source).expect("the case");
+    let len = t["domain"]["length"].as_float().expect("domain.length");
+    let width = t["domain"]["width"].as_float().expect("domain.width");
+    let dx = t["lattice"]["dx"].as_float().expect("lattice.dx");
+    let p = &sys.dem.particles;
+    let face = (0..p.len())
+        .map(|i| p.position[i].x - p.radius[i])
+        .fold(len, f64::min);
+    let half = ((len - face) / dx).round();
+    let x0 = len - half * dx;
+    let mut csv = String::from("x,y,z,r\n");
+    for i in 0..p.len() {
+        let c = p.position[i];
+        if c.x >= x0 {
+            csv.push_str(&format!("{},{},{},{}\n", c.x, c.y, c.z, p.radius[i]));
+            csv.push_str(&format!(
+                "{},{},{},{}\n",
+                2.0 * len - c.x,
+                c.y,
+                c.z,
+                p.radius[i]
+            ));
+        }
+    }
+    std::fs::write(dir.join("structure.csv"), csv).expect("the structure");
+    let n = (width / dx).round();
+    let text = format!(
+        "kind = \"permeability\"\n[fluid]\ndensity = 1140.0\ndynamic_viscosity = 1.14e-3\n[lattice]\ndx = {dx}\ntau = 1.0\n[structure]\ntype = \"spheres\"\nfile = \"structure.csv\"\nbox_min = [{x0}, 0.0, 0.0]\nbox_max = [{}, {}, {}]\n[run]\ntolerance = 1e-5\ncheck_interval = 100\nmax_steps = 200000\n",
+        x0 + 2.0 * half * dx,
+        n * dx,
+        n * dx
+    );
+    let path = dir.join("structure.toml");
+    std::fs::write(&path, text).expect("the structure case");
+    let case = Case::load(&path).expect("the structure case parses");
+    let opts = lbdem::RunOptions {
+        threads: Some(threads),
+        progress: false,
+        ..lbdem::RunOptions::new(dir.join("out"))
+    };
+    let a = Instant::now();
+    let s = lbdem::run(&case, &opts)
+        .expect("the permeability run")
+        .summary;
+    let took = a.elapsed().as_secs_f64();
+    let cells = (2.0 * half * n * n) as usize;
+    (took, s["iterations"].as_u64().unwrap_or(0), cells)
 }

@@ -102,9 +102,18 @@ pub fn network_row(m: &Metrics, e: Option<&Evolution>) -> Vec<(String, f64)> {
         .collect();
     let count = |f: &dyn Fn(&Evolution) -> usize| e.map_or(0.0, |e| f(e) as f64);
     row.push(("network_ruptures".into(), count(&|e| e.ruptures())));
-    row.push(("network_reorganisations".into(), count(&|e| e.reorganisations())));
-    row.push(("network_new_contacts".into(), count(&|e| e.new_contacts.len())));
-    row.push(("network_lost_contacts".into(), count(&|e| e.lost_contacts.len())));
+    row.push((
+        "network_reorganisations".into(),
+        count(&|e| e.reorganisations()),
+    ));
+    row.push((
+        "network_new_contacts".into(),
+        count(&|e| e.new_contacts.len()),
+    ));
+    row.push((
+        "network_lost_contacts".into(),
+        count(&|e| e.lost_contacts.len()),
+    ));
     row
 }
 
@@ -218,7 +227,10 @@ fn write_series(path: &Path, r: &NetworkReport) -> Result<PathBuf, RunError> {
         r.snapshots.iter().map(|s| s.1).collect(),
     )];
     for (k, m) in r.metrics.iter().enumerate() {
-        for (i, (name, v)) in network_row(m, r.evolution[k].as_ref()).into_iter().enumerate() {
+        for (i, (name, v)) in network_row(m, r.evolution[k].as_ref())
+            .into_iter()
+            .enumerate()
+        {
             if k == 0 {
                 columns.push((name, Vec::new()));
             }

@@ -156,7 +156,10 @@ fn open(path: &Path) -> Result<(BufReader<File>, u64), RunError> {
 }
 
 fn corrupt(path: &Path, why: impl std::fmt::Display) -> RunError {
-    RunError::Resume(format!("{} is not a readable checkpoint: {why}", path.display()))
+    RunError::Resume(format!(
+        "{} is not a readable checkpoint: {why}",
+        path.display()
+    ))
 }
 
 fn read_header_from(path: &Path, r: &mut BufReader<File>, len: u64) -> Result<Header, RunError> {
@@ -200,7 +203,10 @@ pub(crate) fn read(path: &Path) -> Result<Loaded, RunError> {
     r.read_exact(&mut n).map_err(|e| corrupt(path, e))?;
     let n = u64::from_le_bytes(n);
     if n > len {
-        return Err(corrupt(path, "the embedded results file is longer than the file"));
+        return Err(corrupt(
+            path,
+            "the embedded results file is longer than the file",
+        ));
     }
     let mut results = Vec::with_capacity(n as usize);
     (&mut r)

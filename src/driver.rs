@@ -181,7 +181,8 @@ fn case_differences(old: &str, new: &str) -> Vec<String> {
             flatten("", &toml::Value::Table(t), &mut out);
         }
         out.retain(|(k, _)| !(k == "checkpoint" || k.starts_with("checkpoint.")));
-        out.into_iter().collect::<std::collections::BTreeMap<_, _>>()
+        out.into_iter()
+            .collect::<std::collections::BTreeMap<_, _>>()
     };
     let (a, b) = (keys(old), keys(new));
     let mut diff = Vec::new();
@@ -419,7 +420,14 @@ impl Checkpointer {
             wall_time_s: self.prior_wall + self.started.elapsed().as_secs_f64(),
             sequence: self.sequence,
         };
-        checkpoint::write(&self.path, &header, position, state, extra, results.flushed()?)?;
+        checkpoint::write(
+            &self.path,
+            &header,
+            position,
+            state,
+            extra,
+            results.flushed()?,
+        )?;
         results.publish()?;
         self.last = Instant::now();
         self.last_step = steps;
@@ -471,40 +479,38 @@ pub(crate) fn drive(
     let mut last: Option<f64> = pos.last_monitor;
     let mut stepping = 0.0;
     let mut stepped = 0u64;
-    let mut look = |model: &mut dyn Model,
-                    results: &mut ResultsFile,
-                    since: u64,
-                    stats: &mut RunStats| {
-        model.engine_mut().refresh();
-        let sums = model.engine().solver().map(Solver::fluid_sums);
-        stats.mach = check(model, sums.as_ref())?;
-        let obs = model.observe(sums.as_ref(), since)?;
-        results.append(model.time(), &obs.row)?;
-        if schedule.snapshots {
-            model.snapshot(results)?;
-        }
-        let mut message = obs.message;
-        if let Some(v) = obs.monitor {
-            if let Some(l) = last {
-                let per = if schedule.per_step {
-                    since.max(1) as f64
-                } else {
-                    1.0
-                };
-                stats.relative_change = (v - l).abs() / v.abs().max(f64::MIN_POSITIVE) / per;
+    let mut look =
+        |model: &mut dyn Model, results: &mut ResultsFile, since: u64, stats: &mut RunStats| {
+            model.engine_mut().refresh();
+            let sums = model.engine().solver().map(Solver::fluid_sums);
+            stats.mach = check(model, sums.as_ref())?;
+            let obs = model.observe(sums.as_ref(), since)?;
+            results.append(model.time(), &obs.row)?;
+            if schedule.snapshots {
+                model.snapshot(results)?;
             }
-            last = Some(v);
-            let unit = if schedule.per_step { "/step" } else { "" };
-            if !message.is_empty() {
-                message.push_str(", ");
+            let mut message = obs.message;
+            if let Some(v) = obs.monitor {
+                if let Some(l) = last {
+                    let per = if schedule.per_step {
+                        since.max(1) as f64
+                    } else {
+                        1.0
+                    };
+                    stats.relative_change = (v - l).abs() / v.abs().max(f64::MIN_POSITIVE) / per;
+                }
+                last = Some(v);
+                let unit = if schedule.per_step { "/step" } else { "" };
+                if !message.is_empty() {
+                    message.push_str(", ");
+                }
+                message.push_str(&format!("change {:.2e}{unit}", stats.relative_change));
             }
-            message.push_str(&format!("change {:.2e}{unit}", stats.relative_change));
-        }
-        stats.steps = model.engine().steps();
-        progress.update(stats.steps, message);
-        stats.done = obs.done;
-        Ok::<(Option<f64>, usize), RunError>((last, results.rows()))
-    };
+            stats.steps = model.engine().steps();
+            progress.update(stats.steps, message);
+            stats.done = obs.done;
+            Ok::<(Option<f64>, usize), RunError>((last, results.rows()))
+        };
     if start.is_none() && schedule.record_initial {
         let (monitor, rows) = look(model, results, 0, &mut stats)?;
         (pos.last_monitor, pos.rows) = (monitor, rows as u64);
@@ -520,8 +526,7 @@ pub(crate) fn drive(
         let t0 = Instant::now();
         let before = model.engine().steps();
         for _ in 0..n {
-            if stop.load(Ordering::Relaxed)
-                || stop_at.is_some_and(|s| model.engine().steps() >= s)
+            if stop.load(Ordering::Relaxed) || stop_at.is_some_and(|s| model.engine().steps() >= s)
             {
                 stats.interrupted = true;
                 break;
@@ -587,7 +592,10 @@ pub(crate) fn drive(
 /// progress or checkpoint: for a solve inside another run (a sand-production
 /// sample's permeability). Returns the last monitored value and the steps taken; the
 /// same steps and value as `lbdem run` of the same case.
-pub(crate) fn converge(model: &mut dyn Model, stop: &AtomicBool) -> Result<(f64, u64, bool), RunError> {
+pub(crate) fn converge(
+    model: &mut dyn Model,
+    stop: &AtomicBool,
+) -> Result<(f64, u64, bool), RunError> {
     let schedule = model.schedule();
     let mut last: Option<f64> = None;
     let mut value = f64::NAN;
@@ -643,7 +651,10 @@ pub(crate) fn check(model: &dyn Model, sums: Option<&lbm::FluidSums>) -> Result<
         let at = |id: u64| {
             let x = d.particles.index_of(id).map(|i| d.particles.position[i]);
             x.map_or(format!("particle {id}"), |x| {
-                format!("particle {id} (centre ({:.4e}, {:.4e}, {:.4e}) m)", x.x, x.y, x.z)
+                format!(
+                    "particle {id} (centre ({:.4e}, {:.4e}, {:.4e}) m)",
+                    x.x, x.y, x.z
+                )
             })
         };
         let hint = if e.steps() == 0 {
@@ -654,7 +665,9 @@ pub(crate) fn check(model: &dyn Model, sums: Option<&lbm::FluidSums>) -> Result<
         if let Some((id, k)) = d.escaped() {
             return Err(RunError::Unstable {
                 step: e.steps(),
-                what: format!("a particle left the domain through wall {k} (not through an outlet)"),
+                what: format!(
+                    "a particle left the domain through wall {k} (not through an outlet)"
+                ),
                 place: at(id),
                 hint,
             });

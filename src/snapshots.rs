@@ -33,7 +33,7 @@ pub struct SnapshotSection {
     /// (and the last); 5.
     pub fluid_every: Option<u64>,
     /// `sand_production`: the sample's absolute permeability with every n-th snapshot
-    /// (and the last); 0 for never; 2.
+    /// (and the last); 0 for never; 5 (the first, the middle and the last by default).
     pub permeability_every: Option<u64>,
     /// `sand_production`: tolerance of the permeability's steady state (relative change
     /// of k between checks of 100 steps); 1e-5.
@@ -78,7 +78,10 @@ impl SnapshotSection {
             ("interval", self.interval.is_some()),
             ("fluid_every", self.fluid_every.is_some()),
             ("permeability_every", self.permeability_every.is_some()),
-            ("permeability_tolerance", self.permeability_tolerance.is_some()),
+            (
+                "permeability_tolerance",
+                self.permeability_tolerance.is_some(),
+            ),
         ];
         for (key, is) in given {
             if is && !kind_keys.contains(&key) {
@@ -144,6 +147,9 @@ impl SnapshotSection {
     }
 }
 
+/// A contact as a checkpoint stores it: `(i, j, normal, tangential, bonded)`.
+type StoredContact = (u64, u64, f64, f64, bool);
+
 /// What a [`Recorder`] carries from one snapshot to the next (a checkpoint holds it).
 #[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct RecorderState {
@@ -153,7 +159,7 @@ pub struct RecorderState {
     pub last_step: Option<u64>,
     /// The previous snapshot's contacts `(i, j, normal, tangential, bonded)`, for the
     /// ruptures and reorganisations.
-    previous: Option<Vec<(u64, u64, f64, f64, bool)>>,
+    previous: Option<Vec<StoredContact>>,
     /// The frames `(time, file)` of each ParaView collection, by its name.
     frames: BTreeMap<String, Vec<(f64, String)>>,
 }
@@ -277,7 +283,15 @@ impl Recorder {
                 Some(m) => m.chains.strong_threshold,
                 None => strong_threshold(&contacts, &self.options),
             };
-            self.write_particles(results.dir(), &name, time, sys, &contacts, threshold, &fragments)?;
+            self.write_particles(
+                results.dir(),
+                &name,
+                time,
+                sys,
+                &contacts,
+                threshold,
+                &fragments,
+            )?;
         }
         self.state.count += 1;
         Ok(Some(Taken {
@@ -289,19 +303,39 @@ impl Recorder {
 
     /// ParaView files of `sys` alone (no snapshot in `results.h5`, no network row):
     /// a kind's final state, or a frame per check.
-    pub fn paraview_frame(&mut self, out: &Path, step: u64, time: f64, sys: &DemSystem) -> Result<(), RunError> {
+    pub fn paraview_frame(
+        &mut self,
+        out: &Path,
+        step: u64,
+        time: f64,
+        sys: &DemSystem,
+    ) -> Result<(), RunError> {
         if !self.paraview {
             return Ok(());
         }
         let contacts = contacts_of(sys);
         let threshold = strong_threshold(&contacts, &self.options);
         let fragments = Fragments::of(&sys.particles, &sys.bonds);
-        self.write_particles(out, &snapshot_name(step), time, sys, &contacts, threshold, &fragments)
+        self.write_particles(
+            out,
+            &snapshot_name(step),
+            time,
+            sys,
+            &contacts,
+            threshold,
+            &fragments,
+        )
     }
 
     /// Adds frame `file` at `time` to the collection `collection` and rewrites its
     /// `.pvd`.
-    fn frame(&mut self, dir: &Path, collection: &str, time: f64, file: String) -> Result<(), RunError> {
+    fn frame(
+        &mut self,
+        dir: &Path,
+        collection: &str,
+        time: f64,
+        file: String,
+    ) -> Result<(), RunError> {
         let frames = self.state.frames.entry(collection.to_string()).or_default();
         frames.retain(|(_, f)| *f != file);
         frames.push((time, file));
@@ -364,7 +398,8 @@ impl Recorder {
         self.frame(&dir, "particles", time, file)?;
         // Contacts between particles present, as lines between their centres.
         let mut lines = Vec::with_capacity(contacts.len());
-        let (mut cn, mut ct, mut strong, mut bonded) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        let (mut cn, mut ct, mut strong, mut bonded) =
+            (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         for c in contacts {
             if let (Some(i), Some(j)) = (p.index_of(c.i), p.index_of(c.j)) {
                 lines.push([i as u32, j as u32]);

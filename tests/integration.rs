@@ -57,7 +57,7 @@ mod cases {
     mod network;
     mod output;
     pub(crate) mod sand_production;
-    mod snapshots;
     mod simulation;
+    mod snapshots;
     mod state;
 }

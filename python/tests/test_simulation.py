@@ -1,6 +1,7 @@
 """lbdem.Simulation: stepping a case from Python, the arrays it gives, and the
 network of a real packing against networkx."""
 
+import os
 import subprocess
 
 import h5py
@@ -181,7 +182,81 @@ def test_sand_production_runs_steps_and_plots(tmp_path):
     ts = res.timeseries(as_frame=False)
     assert ts["produced_mass_kg"][-1] == res.summary["produced_mass_kg"]
     assert set(res.produced()) >= {"id", "time_s", "mass_kg", "radius_m", "position", "velocity"}
-    for fig, name in [(lbdem.plot.produced_sand([res, res], labels=["a", "b"]), "p.png"),
-                      (lbdem.plot.sample_evolution(res), "s.png")]:
+    # The network and the sample's permeability at the snapshots, on their own times.
+    net = res.network(as_frame=False)
+    snaps = res.snapshots()
+    assert len(net["network_time_s"]) == len(snaps) == res.summary["snapshots"]
+    assert np.all(net["network_mean_degree"] > 2)
+    st = res.structure_permeability(as_frame=False)
+    assert st["structure_permeability_ratio"][0] == 1.0
+    assert st["structure_permeability_m2"][-1] == res.summary["structure_permeability_final_m2"]
+    snap = res.snapshot(-1)
+    assert set(snap) >= {"particles", "contacts", "bonds", "walls", "fragments", "network", "fluid"}
+    hist = snap["network"]["degree_histogram"]
+    assert hist.sum() == len(snap["particles"]["id"])
+    assert snap["fragments"]["mass_kg"].sum() == pytest.approx(snap["particles"]["mass"].sum(), rel=1e-12)
+    figs = [(lbdem.plot.produced_sand([res, res], labels=["a", "b"]), "p.png"),
+            (lbdem.plot.sample_evolution(res), "s.png"),
+            (lbdem.plot.network_evolution(res), "n.png"),
+            (lbdem.plot.degree_distribution(res, [0, -1]), "d.png"),
+            (lbdem.plot.force_chains(res, -1), "f.png")]
+    for fig, name in figs:
         fig.savefig(tmp_path / name)
-        assert (tmp_path / name).stat().st_size > 1000
+        assert (tmp_path / name).stat().st_size > 1000, name
+    # networkx: the normal force is the edge weight.
+    g = lbdem.to_networkx(snap["contacts"])
+    c = snap["contacts"]
+    assert g[int(c["i"][0])][int(c["j"][0])]["weight"] == c["normal_force"][0]
+    assert sim.to_networkx().number_of_edges() > 0
+    _check_paraview(res, snaps, snap)
+
+
+def _check_paraview(res, snaps, snap):
+    """The ParaView files read back by VTK's own readers, with the documented arrays,
+    counts and times."""
+    import xml.etree.ElementTree as ET
+
+    from vtkmodules.util.numpy_support import vtk_to_numpy
+    from vtkmodules.vtkIOXML import vtkXMLImageDataReader, vtkXMLPolyDataReader
+
+    times = [res.snapshot(k)["time_s"] for k in range(len(snaps))]
+    for collection, arrays in [("particles", ["radius", "id", "velocity", "angular_velocity", "force", "bonds", "fragment"]),
+                               ("contacts", ["normal_force", "tangential_force", "strong", "bonded"]),
+                               ("bonds", ["normal_force", "shear_force", "load"]),
+                               ("fluid", ["velocity", "density", "wall", "solid_fraction"])]:
+        pvd = res.paraview(collection)
+        frames = [(float(d.get("timestep")), d.get("file")) for d in ET.parse(pvd).getroot().iter("DataSet")]
+        if collection == "fluid":
+            assert 1 <= len(frames) < len(snaps)
+        else:
+            assert [t for t, _ in frames] == pytest.approx(times, rel=1e-15)
+        last = os.path.join(os.path.dirname(pvd), frames[-1][1])
+        reader = vtkXMLImageDataReader() if collection == "fluid" else vtkXMLPolyDataReader()
+        reader.SetFileName(last)
+        reader.Update()
+        data = reader.GetOutput()
+        fields = data.GetPointData() if collection in ("particles", "fluid") else data.GetCellData()
+        for a in arrays:
+            assert fields.GetArray(a) is not None, f"{collection}: {a}"
+        p = snap["particles"]
+        if collection == "particles":
+            assert data.GetNumberOfPoints() == data.GetNumberOfVerts() == len(p["id"])
+            assert np.array_equal(vtk_to_numpy(fields.GetArray("id")), p["id"].astype(np.int64))
+            assert np.array_equal(vtk_to_numpy(fields.GetArray("radius")), p["radius"])
+            assert np.array_equal(vtk_to_numpy(data.GetPoints().GetData()), p["position"])
+        elif collection == "contacts":
+            c = snap["contacts"]
+            assert data.GetNumberOfLines() == len(c["i"])
+            assert np.array_equal(vtk_to_numpy(fields.GetArray("normal_force")), c["normal_force"])
+            strong = vtk_to_numpy(fields.GetArray("strong"))
+            assert 0 < strong.sum() < len(strong)
+        elif collection == "bonds":
+            b, present = snap["bonds"], set(p["id"].tolist())
+            live = [k for k in range(len(b["i"]))
+                    if b["intact"][k] and int(b["i"][k]) in present and int(b["j"][k]) in present]
+            assert data.GetNumberOfLines() == len(live)
+        else:
+            dims = res.snapshot(-1)["fluid"]["density"].shape
+            assert data.GetDimensions() == dims
+            rho = vtk_to_numpy(fields.GetArray("density")).reshape(dims[::-1]).transpose()
+            assert np.allclose(rho, res.snapshot(-1)["fluid"]["density"], rtol=1e-6)

@@ -4,8 +4,8 @@
 use serde::Deserialize;
 
 use super::Context;
-use crate::kinds::StepLimit;
 use crate::error::CaseError;
+use crate::kinds::StepLimit;
 use crate::units::Units;
 use lbm::Collision;
 
@@ -496,7 +496,12 @@ pub fn available_memory_bytes() -> u64 {
 /// Refuses, before anything is allocated, a lattice of `dims` cells whose estimated
 /// memory exceeds what the machine has ([`available_memory_bytes`]), naming `key`
 /// (the spacing) and the fix.
-pub(crate) fn lattice_fits(ctx: &Context, key: &str, value: f64, dims: [usize; 3]) -> Result<(), CaseError> {
+pub(crate) fn lattice_fits(
+    ctx: &Context,
+    key: &str,
+    value: f64,
+    dims: [usize; 3],
+) -> Result<(), CaseError> {
     // `checkpoint.last_good` keeps a copy of the populations.
     let copy = if ctx.value("checkpoint.last_good").and_then(|v| v.as_bool()) == Some(true) {
         19 * 8
@@ -538,7 +543,10 @@ fn memory_limit(ctx: &Context) -> Result<(u64, String), CaseError> {
     let available = available_memory_bytes();
     Ok((
         available,
-        format!("the {:.3} GB available (LBDEM_MAX_MEMORY overrides)", available as f64 / 1e9),
+        format!(
+            "the {:.3} GB available (LBDEM_MAX_MEMORY overrides)",
+            available as f64 / 1e9
+        ),
     ))
 }
 

@@ -27,12 +27,12 @@ pub use crate::kinds::settling_sphere::{
     SphereSection, schiller_naumann_speed,
 };
 pub use common::{
-    CheckpointSection, CollisionName, Derived, DerivedEntry, FluidSection, LatticeSection, RunSection,
-    available_memory_bytes, estimated_memory_bytes,
+    CheckpointSection, CollisionName, Derived, DerivedEntry, FluidSection, LatticeSection,
+    RunSection, available_memory_bytes, estimated_memory_bytes,
 };
 pub(crate) use common::{
-    cells, default_check_interval, default_max_steps, default_tolerance, positive,
-    lattice_fits, particles_fit, run_step_limit, validate_run_control,
+    cells, default_check_interval, default_max_steps, default_tolerance, lattice_fits,
+    particles_fit, positive, run_step_limit, validate_run_control,
 };
 pub use sections::{
     CouplingSection, DistributionName, MaterialSection, SampleSection, SurfacePointName,
@@ -148,11 +148,13 @@ impl Case {
         }
         let ctx = self.context();
         let mut doc: toml_edit::DocumentMut =
-            self.source.parse().map_err(|e: toml_edit::TomlError| CaseError::Syntax {
-                file: ctx.file(),
-                key: None,
-                message: e.to_string().trim_end().to_string(),
-            })?;
+            self.source
+                .parse()
+                .map_err(|e: toml_edit::TomlError| CaseError::Syntax {
+                    file: ctx.file(),
+                    key: None,
+                    message: e.to_string().trim_end().to_string(),
+                })?;
         for edit in edits {
             let (key, value) = match edit {
                 StepLimit::Int(k, v) => (k, toml_edit::value(v.min(i64::MAX as u64) as i64)),
@@ -387,7 +389,10 @@ mod tests {
     fn errors_name_the_dotted_key_path() {
         let src = "kind = \"channel\"\n\n[lattice]\ndx = 1e-3\ntua = 0.6\n";
         let e = Case::parse(src, None).unwrap_err().to_string();
-        assert!(e.contains("key 'lattice.tua'") && e.contains("line 5"), "{e}");
+        assert!(
+            e.contains("key 'lattice.tua'") && e.contains("line 5"),
+            "{e}"
+        );
         let mut t: toml::Table = toml::from_str(src).unwrap();
         t.insert("fluid".into(), toml::Value::Table(toml::Table::new()));
         let e = Case::from_table(&t).unwrap_err().to_string();

@@ -958,9 +958,13 @@ impl Kind for SandProductionCase {
     }
 
     fn step_limit(&self, _: &SandSetup, steps: u64) -> Vec<StepLimit> {
-        StepLimit::int_at_most("run.max_steps", self.run.max_steps.unwrap_or(u64::MAX), steps)
-            .into_iter()
-            .collect()
+        StepLimit::int_at_most(
+            "run.max_steps",
+            self.run.max_steps.unwrap_or(u64::MAX),
+            steps,
+        )
+        .into_iter()
+        .collect()
     }
 
     fn build(&self, s: &SandSetup, env: &Build) -> Result<Box<dyn Model>, RunError> {
@@ -1304,7 +1308,7 @@ const DEFAULT_SNAPSHOTS: f64 = 10.0;
 /// The fluid with every n-th snapshot by default.
 const DEFAULT_FLUID_EVERY: u64 = 5;
 /// The sample's permeability with every n-th snapshot by default.
-const DEFAULT_PERMEABILITY_EVERY: u64 = 2;
+const DEFAULT_PERMEABILITY_EVERY: u64 = 5;
 /// Default tolerance of the permeability's steady state.
 const DEFAULT_PERMEABILITY_TOLERANCE: f64 = 1e-5;
 /// τ of the permeability solves (TRT with Λ = 3/16: k does not depend on it).
@@ -1331,7 +1335,11 @@ impl SandModel {
     /// the outlet plane, in the periodic box `[x₀, 2L − x₀] × [0, W_y] × [0, W_z]` (the
     /// lateral walls' positions). Writes `structures/structure_<name>.csv` and
     /// `.toml` in `out`; returns the case file's path.
-    fn write_structure(&self, out: &std::path::Path, name: &str) -> Result<std::path::PathBuf, RunError> {
+    fn write_structure(
+        &self,
+        out: &std::path::Path,
+        name: &str,
+    ) -> Result<std::path::PathBuf, RunError> {
         use std::fmt::Write as _;
         let dx = self.setup.units.dx;
         let len = self.length;
@@ -1385,10 +1393,9 @@ impl SandModel {
     /// The absolute permeability (m²) of the structure case at `path`, solved here as
     /// `lbdem run` would, and its voxel porosity.
     fn solve_structure(&self, path: &std::path::Path) -> Result<(f64, f64, u64, bool), RunError> {
-        let case = crate::Case::load(path).map_err(|e| RunError::State(format!(
-            "the sample's structure {}: {e}",
-            path.display()
-        )))?;
+        let case = crate::Case::load(path).map_err(|e| {
+            RunError::State(format!("the sample's structure {}: {e}", path.display()))
+        })?;
         let stop = std::sync::atomic::AtomicBool::new(false);
         let progress = crate::driver::Progress::hidden();
         let mut model = case.kind.build(&Build {
@@ -1399,13 +1406,10 @@ impl SandModel {
         })?;
         let (k, steps, converged) = crate::driver::converge(model.as_mut(), &stop)?;
         let units = *model.units().expect("a lattice");
-        let porosity = model
-            .engine()
-            .solver()
-            .map_or(f64::NAN, |s| {
-                let g = s.geometry();
-                (0..g.len()).filter(|&i| g.is_fluid(i)).count() as f64 / g.len() as f64
-            });
+        let porosity = model.engine().solver().map_or(f64::NAN, |s| {
+            let g = s.geometry();
+            (0..g.len()).filter(|&i| g.is_fluid(i)).count() as f64 / g.len() as f64
+        });
         Ok((units.area_to_si(k), porosity, steps, converged))
     }
 
@@ -1426,9 +1430,19 @@ impl SandModel {
         let fluid_every = snaps.fluid_every.unwrap_or(DEFAULT_FLUID_EVERY);
         if index % fluid_every == 0 || last {
             let s = &self.setup;
-            write_fluid_in(results, &format!("snapshots/{name}/fluid"), &self.sys.lbm, &s.units)?;
+            write_fluid_in(
+                results,
+                &format!("snapshots/{name}/fluid"),
+                &self.sys.lbm,
+                &s.units,
+            )?;
             let gamma = self.sys.coupler.solid_fraction_field();
-            results.write_field(&format!("snapshots/{name}/fluid"), "solid_fraction", s.dims, &gamma)?;
+            results.write_field(
+                &format!("snapshots/{name}/fluid"),
+                "solid_fraction",
+                s.dims,
+                &gamma,
+            )?;
             if self.recorder.paraview {
                 let fields = FluidFields::of(&self.sys.lbm, &s.units, Some(&gamma));
                 let dx = s.units.dx;
@@ -1437,7 +1451,9 @@ impl SandModel {
                     .write_fluid(results.dir(), &name, t, s.dims, origin, dx, &fields)?;
             }
         }
-        let every = snaps.permeability_every.unwrap_or(DEFAULT_PERMEABILITY_EVERY);
+        let every = snaps
+            .permeability_every
+            .unwrap_or(DEFAULT_PERMEABILITY_EVERY);
         if every > 0 && (index % every == 0 || last) {
             let clock = std::time::Instant::now();
             let path = self.write_structure(results.dir(), &name)?;
@@ -1733,7 +1749,10 @@ impl Model for SandModel {
             ),
             ("max_mach", mach),
             ("sample_mass_kg", sample_mass),
-            ("detached_mass_kg", tr.sample_mass0.unwrap_or(sample_mass) - sample_mass),
+            (
+                "detached_mass_kg",
+                tr.sample_mass0.unwrap_or(sample_mass) - sample_mass,
+            ),
             ("loose_mass_kg", fragments.detached_mass()),
             ("loose_count", fragments.detached_count() as f64),
             (
@@ -1875,7 +1894,10 @@ impl Model for SandModel {
             "structure_permeability_initial_m2".into(),
             json!(tr.structure_k0),
         );
-        m.insert("structure_permeability_final_m2".into(), json!(tr.structure_k));
+        m.insert(
+            "structure_permeability_final_m2".into(),
+            json!(tr.structure_k),
+        );
         m.insert(
             "structure_permeability_ratio".into(),
             json!(tr.structure_k0.zip(tr.structure_k).map(|(a, b)| b / a)),

@@ -304,7 +304,11 @@ impl ResultsFile {
             .shape([nx, ny, nz])
             .create("solid")
             .map_err(e)?;
-        let (mut u, mut rho, mut flags) = (vec![0.0; ny * nz * 3], vec![0.0; ny * nz], vec![0u8; ny * nz]);
+        let (mut u, mut rho, mut flags) = (
+            vec![0.0; ny * nz * 3],
+            vec![0.0; ny * nz],
+            vec![0u8; ny * nz],
+        );
         let shape = |err: ndarray::ShapeError| io_err(&self.path, err);
         for x in 0..nx {
             plane(x, &mut u, &mut rho, &mut flags);
@@ -315,10 +319,16 @@ impl ResultsFile {
                 )
                 .map_err(e)?;
             density
-                .write_slice(ArrayView2::from_shape((ny, nz), &rho[..]).map_err(shape)?, s![x, .., ..])
+                .write_slice(
+                    ArrayView2::from_shape((ny, nz), &rho[..]).map_err(shape)?,
+                    s![x, .., ..],
+                )
                 .map_err(e)?;
             solid
-                .write_slice(ArrayView2::from_shape((ny, nz), &flags[..]).map_err(shape)?, s![x, .., ..])
+                .write_slice(
+                    ArrayView2::from_shape((ny, nz), &flags[..]).map_err(shape)?,
+                    s![x, .., ..],
+                )
                 .map_err(e)?;
         }
         self.file.flush().map_err(e)

@@ -6,9 +6,9 @@
 //! density, solid}` for the final state; `/timeseries/<name>` beside `/timeseries/time_s`.
 
 mod dem_state;
-pub mod vtk;
 #[cfg(feature = "hdf5")]
 mod hdf5_file;
+pub mod vtk;
 #[cfg(feature = "hdf5")]
 pub use hdf5_file::{Column, ResultsFile};
 #[cfg(not(feature = "hdf5"))]

@@ -245,7 +245,9 @@ mod tests {
         assert!(text.contains("NumberOfPoints=\"2\""));
         assert!(text.contains("NumberOfLines=\"1\""));
         // r: 8 + 16 bytes, then f at 24.
-        assert!(text.contains("Name=\"f\" NumberOfComponents=\"1\" format=\"appended\" offset=\"24\""));
+        assert!(
+            text.contains("Name=\"f\" NumberOfComponents=\"1\" format=\"appended\" offset=\"24\"")
+        );
         let block = text.find("encoding=\"raw\">").unwrap();
         let start = block + bytes[block..].iter().position(|&b| b == b'_').unwrap() + 1;
         let data = &bytes[start..];

@@ -12,7 +12,12 @@ use std::time::{Duration, Instant};
 use lbdem::{Case, RunOptions};
 
 fn example(name: &str) -> Case {
-    Case::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("examples").join(name)).unwrap()
+    Case::load(
+        &Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("examples")
+            .join(name),
+    )
+    .unwrap()
 }
 
 /// Every dataset of a results file as bits (reals by their bit patterns), by path.
@@ -52,7 +57,10 @@ fn summary(dir: &Path) -> serde_json::Map<String, serde_json::Value> {
 /// `b`'s results and summary are `a`'s, bit for bit (timings and the resume's own keys
 /// aside).
 fn assert_same_run(a: &Path, b: &Path, what: &str) {
-    let (da, db) = (datasets(&a.join("results.h5")), datasets(&b.join("results.h5")));
+    let (da, db) = (
+        datasets(&a.join("results.h5")),
+        datasets(&b.join("results.h5")),
+    );
     assert_eq!(
         da.keys().collect::<Vec<_>>(),
         db.keys().collect::<Vec<_>>(),
@@ -74,9 +82,18 @@ fn assert_same_run(a: &Path, b: &Path, what: &str) {
             assert_eq!(sb.get(k), Some(v), "{what}: summary {k}");
         }
     }
-    assert!(sb.contains_key("resumed_from_step"), "{what}: says it was resumed");
-    assert!(!b.join(lbdem::checkpoint::CHECKPOINT_FILE).exists(), "{what}: a finished run keeps no checkpoint");
-    assert!(!b.join("results.h5.part").exists(), "{what}: no working copy left");
+    assert!(
+        sb.contains_key("resumed_from_step"),
+        "{what}: says it was resumed"
+    );
+    assert!(
+        !b.join(lbdem::checkpoint::CHECKPOINT_FILE).exists(),
+        "{what}: a finished run keeps no checkpoint"
+    );
+    assert!(
+        !b.join("results.h5.part").exists(),
+        "{what}: no working copy left"
+    );
 }
 
 fn opts(out: &Path, threads: usize) -> RunOptions {
@@ -104,7 +121,11 @@ fn every_kind_stopped_anywhere_resumes_bit_for_bit() {
     let mut kinds: Vec<&str> = cases.iter().map(|(c, _, _)| c.kind()).collect();
     kinds.push("packing");
     kinds.sort();
-    assert_eq!(kinds, lbdem::case::kinds(), "every kind (packing has no steps: below)");
+    assert_eq!(
+        kinds,
+        lbdem::case::kinds(),
+        "every kind (packing has no steps: below)"
+    );
     let dir = tempfile::tempdir().unwrap();
     for (case, steps, stop) in &mut cases {
         let kind = case.kind();
@@ -141,12 +162,18 @@ fn a_packing_has_nothing_to_resume() {
     case.limit_steps(200).unwrap();
     lbdem::run(&case, &opts(&out, 2)).unwrap();
     let e = lbdem::resume(None, &opts(&out, 2)).unwrap_err().to_string();
-    assert!(e.contains("no checkpoint") && e.contains("lbdem run"), "{e}");
+    assert!(
+        e.contains("no checkpoint") && e.contains("lbdem run"),
+        "{e}"
+    );
 }
 
 fn lbdem_run(args: &[&std::ffi::OsStr]) -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_lbdem"));
-    c.arg("run").args(args).stdout(Stdio::null()).stderr(Stdio::piped());
+    c.arg("run")
+        .args(args)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped());
     c
 }
 
@@ -163,7 +190,11 @@ fn long_case(dir: &Path, every: u64) -> PathBuf {
     .replace("tolerance = 1e-6", "tolerance = 1e-30")
     .replace("force_lattice = 1e-5", "force_lattice = 2e-6");
     let path = dir.join("case.toml");
-    std::fs::write(&path, format!("{text}\n[checkpoint]\nevery_steps = {every}\n")).unwrap();
+    std::fs::write(
+        &path,
+        format!("{text}\n[checkpoint]\nevery_steps = {every}\n"),
+    )
+    .unwrap();
     path
 }
 
@@ -178,8 +209,16 @@ fn signal(child: &std::process::Child, sig: i32) {
 fn wait_for(path: &Path, child: &mut std::process::Child) {
     let t0 = Instant::now();
     while !path.exists() {
-        assert!(child.try_wait().unwrap().is_none(), "the run ended before {}", path.display());
-        assert!(t0.elapsed() < Duration::from_secs(120), "no {}", path.display());
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "the run ended before {}",
+            path.display()
+        );
+        assert!(
+            t0.elapsed() < Duration::from_secs(120),
+            "no {}",
+            path.display()
+        );
         std::thread::sleep(Duration::from_millis(5));
     }
 }
@@ -219,11 +258,24 @@ fn sigterm_and_kill_9_runs_resume_bit_for_bit() {
             assert!(!status.success());
         }
         let header = lbdem::checkpoint::read_header(&out.join("checkpoint.lbdem")).unwrap();
-        assert!(header.steps > 0 && header.steps < 400, "{name}: {}", header.steps);
-        let r = lbdem_run(&["--resume".as_ref(), out.as_os_str(), "--threads".as_ref(), "1".as_ref()])
-            .output()
-            .unwrap();
-        assert!(r.status.success(), "{name}: {}", String::from_utf8_lossy(&r.stderr));
+        assert!(
+            header.steps > 0 && header.steps < 400,
+            "{name}: {}",
+            header.steps
+        );
+        let r = lbdem_run(&[
+            "--resume".as_ref(),
+            out.as_os_str(),
+            "--threads".as_ref(),
+            "1".as_ref(),
+        ])
+        .output()
+        .unwrap();
+        assert!(
+            r.status.success(),
+            "{name}: {}",
+            String::from_utf8_lossy(&r.stderr)
+        );
         assert_same_run(&whole, &out, name);
     }
 }
@@ -239,7 +291,12 @@ fn a_kill_at_any_moment_leaves_readable_files() {
     let case = long_case(dir.path(), 50);
     let t0 = Instant::now();
     let probe = dir.path().join("probe");
-    assert!(lbdem_run(&[case.as_os_str(), "--out".as_ref(), probe.as_os_str()]).status().unwrap().success());
+    assert!(
+        lbdem_run(&[case.as_os_str(), "--out".as_ref(), probe.as_os_str()])
+            .status()
+            .unwrap()
+            .success()
+    );
     let total = t0.elapsed();
     let kills = 8;
     let mut seen = (0, 0);
@@ -268,7 +325,10 @@ fn a_kill_at_any_moment_leaves_readable_files() {
             seen.1 += 1;
         }
     }
-    assert!(seen.0 >= kills / 2 && seen.1 >= 1, "kills that found files: {seen:?}");
+    assert!(
+        seen.0 >= kills / 2 && seen.1 >= 1,
+        "kills that found files: {seen:?}"
+    );
 }
 
 /// Resuming with a changed case, from a checkpoint of another version, from a damaged
@@ -288,12 +348,23 @@ fn resuming_refuses_a_changed_case_or_a_broken_checkpoint() {
     lbdem::run(&case, &stopped).unwrap();
     let ck = out.join("checkpoint.lbdem");
     let saved = std::fs::read(&ck).unwrap();
-    let changed = Case::parse(&case.source.replace("max_steps = 300", "max_steps = 290"), None).unwrap();
+    let changed = Case::parse(
+        &case.source.replace("max_steps = 300", "max_steps = 290"),
+        None,
+    )
+    .unwrap();
     let e = lbdem::resume(Some(&changed), &opts(&out, 2)).unwrap_err();
     assert_eq!(e.variant(), "Resume");
     let e = e.to_string();
-    assert!(e.contains("run.max_steps: 300 → 290") && e.contains("--force"), "{e}");
-    let recheck = Case::parse(&format!("{}\n[checkpoint]\nevery_minutes = 5.0\n", case.source), None).unwrap();
+    assert!(
+        e.contains("run.max_steps: 300 → 290") && e.contains("--force"),
+        "{e}"
+    );
+    let recheck = Case::parse(
+        &format!("{}\n[checkpoint]\nevery_minutes = 5.0\n", case.source),
+        None,
+    )
+    .unwrap();
     // A broken checkpoint: truncated, or not one at all.
     std::fs::write(&ck, &saved[..saved.len() / 2]).unwrap();
     let e = lbdem::resume(None, &opts(&out, 2)).unwrap_err().to_string();
@@ -301,7 +372,9 @@ fn resuming_refuses_a_changed_case_or_a_broken_checkpoint() {
     std::fs::write(&ck, b"kind = \"channel\"\n").unwrap();
     let e = lbdem::resume(None, &opts(&out, 2)).unwrap_err().to_string();
     assert!(e.contains("does not start as an lbdem checkpoint"), "{e}");
-    let e = lbdem::resume(None, &opts(&dir.path().join("none"), 2)).unwrap_err().to_string();
+    let e = lbdem::resume(None, &opts(&dir.path().join("none"), 2))
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("is not a run's output directory"), "{e}");
     // Another version: refused unless forced.
     let version = env!("CARGO_PKG_VERSION").as_bytes();
@@ -315,16 +388,32 @@ fn resuming_refuses_a_changed_case_or_a_broken_checkpoint() {
     let e = lbdem::resume(None, &opts(&out, 2)).unwrap_err().to_string();
     let nines = String::from_utf8(vec![b'9'; version.len()]).unwrap();
     assert!(
-        e.contains(&format!("was written by lbdem {nines}, this is lbdem {}", env!("CARGO_PKG_VERSION")))
-            && e.contains("pass --force"),
+        e.contains(&format!(
+            "was written by lbdem {nines}, this is lbdem {}",
+            env!("CARGO_PKG_VERSION")
+        )) && e.contains("pass --force"),
         "{e}"
     );
     std::fs::write(&ck, &saved).unwrap();
     lbdem::resume(Some(&recheck), &opts(&out, 2)).unwrap();
     assert_eq!(summary(&out)["steps"], 300);
     // --force: the changed case runs from the checkpoint.
-    lbdem::run(&case, &RunOptions { force: true, ..stopped }).unwrap();
-    lbdem::resume(Some(&changed), &RunOptions { force: true, ..opts(&out, 2) }).unwrap();
+    lbdem::run(
+        &case,
+        &RunOptions {
+            force: true,
+            ..stopped
+        },
+    )
+    .unwrap();
+    lbdem::resume(
+        Some(&changed),
+        &RunOptions {
+            force: true,
+            ..opts(&out, 2)
+        },
+    )
+    .unwrap();
     assert_eq!(summary(&out)["steps"], 290);
 }
 
@@ -349,11 +438,20 @@ fn an_unphysical_state_stops_naming_the_particle_and_keeps_the_last_checkpoint()
         (e.to_string(), out)
     };
     let (e, _) = run("overlap", "6.0e-4]", "3.0e-4]", "");
-    for part in ["step 0", "an overlap of 40% of the radius", "particle 0 (centre", "and wall 0", "place the spheres apart"] {
+    for part in [
+        "step 0",
+        "an overlap of 40% of the radius",
+        "particle 0 (centre",
+        "and wall 0",
+        "place the spheres apart",
+    ] {
         assert!(e.contains(part), "{e}\nlacks {part}");
     }
     let (e, _) = run("escaped", "6.0e-4]", "-1.0e-4]", "");
-    assert!(e.contains("a particle left the domain through wall 0 (not through an outlet)"), "{e}");
+    assert!(
+        e.contains("a particle left the domain through wall 0 (not through an outlet)"),
+        "{e}"
+    );
     // At 40 m/s the impact's overlap passes a quarter of the radius between two rows.
     let fast = impact.replace("-0.5]", "-40.0]");
     let text = format!(
@@ -364,9 +462,18 @@ fn an_unphysical_state_stops_naming_the_particle_and_keeps_the_last_checkpoint()
     let e = lbdem::run(&Case::parse(&text, None).unwrap(), &opts(&out, 1))
         .unwrap_err()
         .to_string();
-    assert!(e.contains("an overlap of") && e.contains("reduce run.dt"), "{e}");
+    assert!(
+        e.contains("an overlap of") && e.contains("reduce run.dt"),
+        "{e}"
+    );
     let header = lbdem::checkpoint::verify(&out.join("checkpoint.lbdem")).unwrap();
-    assert!(e.contains(&format!("the last checkpoint (step {}) is kept", header.steps)), "{e}");
+    assert!(
+        e.contains(&format!(
+            "the last checkpoint (step {}) is kept",
+            header.steps
+        )),
+        "{e}"
+    );
     let rows = datasets(&out.join("results.h5"))["/timeseries/time_s"].len();
     assert!(rows as u64 > header.steps, "{rows} rows");
     assert!(!out.join("results.h5.part").exists());
@@ -379,10 +486,28 @@ fn an_unphysical_state_stops_naming_the_particle_and_keeps_the_last_checkpoint()
     let case = Case::parse(&text, None).unwrap();
     let out = dir.path().join("last_good");
     let e = lbdem::run(&case, &opts(&out, 1)).unwrap_err().to_string();
-    let step: u64 = e["solver stopped at step ".len()..].split(':').next().unwrap().parse().unwrap();
+    let step: u64 = e["solver stopped at step ".len()..]
+        .split(':')
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
     let header = lbdem::checkpoint::verify(&out.join("checkpoint.lbdem")).unwrap();
-    assert!(header.steps < step && step - header.steps <= 2, "{} / {step}: {e}", header.steps);
-    assert!(e.contains(&format!("the last checkpoint (step {}) is kept", header.steps)), "{e}");
+    assert!(
+        header.steps < step && step - header.steps <= 2,
+        "{} / {step}: {e}",
+        header.steps
+    );
+    assert!(
+        e.contains(&format!(
+            "the last checkpoint (step {}) is kept",
+            header.steps
+        )),
+        "{e}"
+    );
     let again = lbdem::resume(None, &opts(&out, 1)).unwrap_err().to_string();
-    assert!(again.starts_with(&format!("solver stopped at step {step}:")), "{again}");
+    assert!(
+        again.starts_with(&format!("solver stopped at step {step}:")),
+        "{again}"
+    );
 }

@@ -93,7 +93,8 @@ fn sigterm_stops_a_run_cleanly_with_its_summary() {
     let dir = tempfile::tempdir().unwrap();
     let case = dir.path().join("long.toml");
     let text = std::fs::read_to_string(
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/permeability_sc_array.toml"),
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("examples/permeability_sc_array.toml"),
     )
     .unwrap()
     .replace("dx = 2.0e-5", "dx = 5.0e-6")
@@ -113,7 +114,10 @@ fn sigterm_stops_a_run_cleanly_with_its_summary() {
         .unwrap();
     // Let it start stepping.
     std::thread::sleep(std::time::Duration::from_millis(1500));
-    assert!(child.try_wait().unwrap().is_none(), "the run ended by itself");
+    assert!(
+        child.try_wait().unwrap().is_none(),
+        "the run ended by itself"
+    );
     unsafe {
         libc::kill(child.id() as libc::pid_t, libc::SIGTERM);
     }
@@ -139,7 +143,8 @@ fn the_cli_refuses_bad_files_and_huge_lattices_with_a_message() {
     let dir = tempfile::tempdir().unwrap();
     let huge = dir.path().join("huge.toml");
     let text = std::fs::read_to_string(
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/permeability_sc_array.toml"),
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("examples/permeability_sc_array.toml"),
     )
     .unwrap()
     .replace("dx = 2.0e-5", "dx = 2.0e-9");
@@ -163,7 +168,12 @@ fn the_cli_refuses_bad_files_and_huge_lattices_with_a_message() {
             }
             let out = c.output().unwrap();
             let err = String::from_utf8_lossy(&out.stderr);
-            assert_eq!(out.status.code(), Some(1), "{cmd} {}: {err}", file.display());
+            assert_eq!(
+                out.status.code(),
+                Some(1),
+                "{cmd} {}: {err}",
+                file.display()
+            );
             assert!(err.contains(expect), "{cmd} {}: {err}", file.display());
             assert!(!err.contains("panicked"), "{err}");
             assert!(!dir.path().join("never").exists());

@@ -229,7 +229,10 @@ fn docs_errors_table_is_true() {
             .collect()
     };
     let mut rows = 0;
-    for line in section.lines().filter(|l| l.starts_with("| ") && !l.starts_with("| input")) {
+    for line in section
+        .lines()
+        .filter(|l| l.starts_with("| ") && !l.starts_with("| input"))
+    {
         let cells: Vec<&str> = line.split(" | ").collect();
         assert_eq!(cells.len(), 4, "{line}");
         let example = &quoted(cells[1])[0];
@@ -242,14 +245,19 @@ fn docs_errors_table_is_true() {
         let path = root.join("examples").join(example);
         let text = std::fs::read_to_string(&path).unwrap();
         // The last occurrence (comments above may quote the key).
-        let at = text.rfind(&old).unwrap_or_else(|| panic!("{example} lacks {old}"));
+        let at = text
+            .rfind(&old)
+            .unwrap_or_else(|| panic!("{example} lacks {old}"));
         let changed = format!("{}{new}{}", &text[..at], &text[at + old.len()..]);
         let e = match Case::parse(&changed, Some(&path)) {
             Ok(_) => panic!("{example}: {old} → {new} was accepted"),
             Err(e) => e.to_string(),
         };
         for excerpt in quoted(cells[3].trim_end_matches(" |").trim_end_matches('|')) {
-            assert!(e.contains(&excerpt), "{example}: {old} → {new}:\n{e}\nlacks: {excerpt}");
+            assert!(
+                e.contains(&excerpt),
+                "{example}: {old} → {new}:\n{e}\nlacks: {excerpt}"
+            );
         }
         rows += 1;
     }

@@ -47,8 +47,18 @@ fn trt_channel_case_reproduces_the_parabola_and_bgk_case_its_slip() {
     // solution (H² + 8Λ − 1)/12 is met to round-off, for TRT and BGK alike.
     let h = trt["width_cells"].as_f64().unwrap();
     let continuum = trt["permeability_error_rel"].as_f64().unwrap();
-    assert!((continuum - 0.5 / (h * h)).abs() < 1e-9, "{continuum} vs {}", 0.5 / (h * h));
-    assert!(trt["permeability_error_discrete_rel"].as_f64().unwrap().abs() < 1e-9);
+    assert!(
+        (continuum - 0.5 / (h * h)).abs() < 1e-9,
+        "{continuum} vs {}",
+        0.5 / (h * h)
+    );
+    assert!(
+        trt["permeability_error_discrete_rel"]
+            .as_f64()
+            .unwrap()
+            .abs()
+            < 1e-9
+    );
     let bgk = run(&Case::load(&root.join("channel_plates_bgk.toml")).unwrap());
     assert!(bgk["profile_error_rel"].as_f64().unwrap() > 1e-2);
     assert!(
@@ -57,7 +67,11 @@ fn trt_channel_case_reproduces_the_parabola_and_bgk_case_its_slip() {
     );
     assert!(bgk["permeability_error_rel"].as_f64().unwrap().abs() > 1e-3);
     assert!(
-        bgk["permeability_error_discrete_rel"].as_f64().unwrap().abs() < 1e-9,
+        bgk["permeability_error_discrete_rel"]
+            .as_f64()
+            .unwrap()
+            .abs()
+            < 1e-9,
         "{bgk:?}"
     );
 }

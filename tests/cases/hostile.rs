@@ -19,18 +19,41 @@ fn corpus() -> Vec<(String, String)> {
         for e in entries {
             let p = e.unwrap().path();
             if p.extension().is_some_and(|x| x == "toml") {
-                out.push((p.display().to_string(), std::fs::read_to_string(&p).unwrap()));
+                out.push((
+                    p.display().to_string(),
+                    std::fs::read_to_string(&p).unwrap(),
+                ));
             }
         }
     }
-    out.push(("tiny sand".into(), crate::cases::sand_production::TINY.into()));
+    out.push((
+        "tiny sand".into(),
+        crate::cases::sand_production::TINY.into(),
+    ));
     out.sort();
     out
 }
 
 const VALUES: &[&str] = &[
-    "0", "-1", "-0.0", "nan", "inf", "-inf", "1e300", "1e-300", "1e20", "4294967296",
-    "18446744073709551615", "\"x\"", "true", "[]", "{}", "[1, 2]", "0.5", "1", "\"rigid\"",
+    "0",
+    "-1",
+    "-0.0",
+    "nan",
+    "inf",
+    "-inf",
+    "1e300",
+    "1e-300",
+    "1e20",
+    "4294967296",
+    "18446744073709551615",
+    "\"x\"",
+    "true",
+    "[]",
+    "{}",
+    "[1, 2]",
+    "0.5",
+    "1",
+    "\"rigid\"",
 ];
 
 /// One random edit of `text`.
@@ -39,7 +62,9 @@ fn mutate(text: &str, rng: &mut testkit::Lcg) -> String {
     if lines.is_empty() {
         return "x = 1\n".into();
     }
-    let pick = |rng: &mut testkit::Lcg, n: usize| ((rng.uniform() * n as f64) as usize).min(n.saturating_sub(1));
+    let pick = |rng: &mut testkit::Lcg, n: usize| {
+        ((rng.uniform() * n as f64) as usize).min(n.saturating_sub(1))
+    };
     let k = pick(rng, lines.len());
     let mut out: Vec<String> = lines.iter().map(|l| l.to_string()).collect();
     match pick(rng, 7) {
@@ -77,7 +102,10 @@ fn mutate(text: &str, rng: &mut testkit::Lcg) -> String {
                 }
                 return text[..c].to_string();
             }
-            out.insert(k, ["[[[", "= 1", "a.b.c = {", "\u{0}\u{1}", "[run]"][pick(rng, 5)].into());
+            out.insert(
+                k,
+                ["[[[", "= 1", "a.b.c = {", "\u{0}\u{1}", "[run]"][pick(rng, 5)].into(),
+            );
         }
     }
     out.join("\n") + "\n"
@@ -125,11 +153,20 @@ fn mutated_cases_of_every_kind_are_refused_naming_the_key_never_panicking() {
                         }
                         CaseError::Io { .. } => msg.contains("structure") || msg.contains("file"),
                     };
-                    assert!(names_it, "{name}: the error names no key:\n{msg}\n--- case:\n{t}");
+                    assert!(
+                        names_it,
+                        "{name}: the error names no key:\n{msg}\n--- case:\n{t}"
+                    );
                 }
             }
         }
     }
-    eprintln!("{} files × {per_file}: {refused} refused, {accepted} accepted", files.len());
-    assert!(refused > accepted, "the mutations hardly ever break a case?");
+    eprintln!(
+        "{} files × {per_file}: {refused} refused, {accepted} accepted",
+        files.len()
+    );
+    assert!(
+        refused > accepted,
+        "the mutations hardly ever break a case?"
+    );
 }

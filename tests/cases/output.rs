@@ -182,13 +182,25 @@ fn a_limited_case_writes_the_case_it_runs() {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("examples");
     let sand = crate::cases::sand_production::TINY;
     let cases: Vec<(Case, u64)> = vec![
-        (Case::load(&root.join("validation/channel_plates_trt.toml")).unwrap(), 30),
+        (
+            Case::load(&root.join("validation/channel_plates_trt.toml")).unwrap(),
+            30,
+        ),
         (Case::load(&root.join("dem_outlet.toml")).unwrap(), 40),
-        (Case::load(&root.join("validation/fixed_sphere_drag.toml")).unwrap(), 10),
+        (
+            Case::load(&root.join("validation/fixed_sphere_drag.toml")).unwrap(),
+            10,
+        ),
         (Case::load(&root.join("packing_small.toml")).unwrap(), 300),
-        (Case::load(&root.join("permeability_sc_array.toml")).unwrap(), 30),
+        (
+            Case::load(&root.join("permeability_sc_array.toml")).unwrap(),
+            30,
+        ),
         (Case::parse(sand, None).unwrap(), 12),
-        (Case::load(&root.join("validation/settling_sphere_gap.toml")).unwrap(), 30),
+        (
+            Case::load(&root.join("validation/settling_sphere_gap.toml")).unwrap(),
+            30,
+        ),
     ];
     let mut kinds: Vec<&str> = cases.iter().map(|(c, _)| c.kind()).collect();
     kinds.sort();
@@ -225,8 +237,7 @@ fn a_limited_case_writes_the_case_it_runs() {
         // Both summaries as written (serde_json's parsing of a float may differ from
         // the value it printed by an ulp; the texts are what other tools read).
         let read = |d: &std::path::Path| -> serde_json::Map<String, serde_json::Value> {
-            serde_json::from_str(&std::fs::read_to_string(d.join("summary.json")).unwrap())
-                .unwrap()
+            serde_json::from_str(&std::fs::read_to_string(d.join("summary.json")).unwrap()).unwrap()
         };
         let (first, again) = (read(&a), read(&b));
         assert_eq!(first.len(), s.len());
@@ -236,7 +247,11 @@ fn a_limited_case_writes_the_case_it_runs() {
             }
             assert_eq!(again.get(k), Some(v), "{kind}: summary {k}");
         }
-        assert!(s["steps"].as_u64().unwrap() <= steps, "{kind}: {}", s["steps"]);
+        assert!(
+            s["steps"].as_u64().unwrap() <= steps,
+            "{kind}: {}",
+            s["steps"]
+        );
         assert_eq!(
             timeseries_bits(&a.join("results.h5")),
             timeseries_bits(&b.join("results.h5")),
@@ -276,11 +291,23 @@ fn a_lateral_packing_reports_its_confined_walls_against_the_target() {
     assert!((mean - walls[2..].iter().sum::<f64>() / 4.0).abs() < 1e-9 * mean);
     // The file's walls: stress = force / area, areas of the box's faces.
     let f = hdf5::File::open(out.join("results.h5")).unwrap();
-    let read = |n: &str| -> Vec<f64> { f.dataset(&format!("walls/{n}")).unwrap().read_raw().unwrap() };
+    let read = |n: &str| -> Vec<f64> {
+        f.dataset(&format!("walls/{n}"))
+            .unwrap()
+            .read_raw()
+            .unwrap()
+    };
     let (stress, force, area) = (read("stress"), read("force_n"), read("area_m2"));
     let [bx, by, bz] = ["box_x_m", "box_y_m", "box_z_m"].map(|k| s[k].as_f64().unwrap());
-    for (w, a) in [by * bz, by * bz, bx * bz, bx * bz, bx * by, bx * by].into_iter().enumerate() {
-        assert!((area[w] / a - 1.0).abs() < 1e-12, "wall {w}: area {} vs {a}", area[w]);
+    for (w, a) in [by * bz, by * bz, bx * bz, bx * bz, bx * by, bx * by]
+        .into_iter()
+        .enumerate()
+    {
+        assert!(
+            (area[w] / a - 1.0).abs() < 1e-12,
+            "wall {w}: area {} vs {a}",
+            area[w]
+        );
         assert!((stress[w] - force[w] / area[w]).abs() <= 1e-9 * stress[w].abs());
         assert_eq!(stress[w], walls[w]);
     }
@@ -298,10 +325,15 @@ fn dem_walls_have_real_areas_or_none() {
         )
     };
     let dir = tempfile::tempdir().unwrap();
-    let run = |text: &str, d: &str| crate::run_in(&Case::parse(text, None).unwrap(), &dir.path().join(d), 1);
+    let run = |text: &str, d: &str| {
+        crate::run_in(&Case::parse(text, None).unwrap(), &dir.path().join(d), 1)
+    };
     let read = |d: &str, n: &str| -> Vec<f64> {
         let f = hdf5::File::open(dir.path().join(d).join("results.h5")).unwrap();
-        f.dataset(&format!("walls/{n}")).unwrap().read_raw().unwrap()
+        f.dataset(&format!("walls/{n}"))
+            .unwrap()
+            .read_raw()
+            .unwrap()
     };
     // One plane: a force, no area, no stress.
     run(&walls(""), "plane");
@@ -314,7 +346,11 @@ fn dem_walls_have_real_areas_or_none() {
     run(&walls(sides), "box");
     let area = read("box", "area_m2");
     for (w, a) in [2e-6, 2e-6, 6e-6, 6e-6, 3e-6, 3e-6].into_iter().enumerate() {
-        assert!((area[w] / a - 1.0).abs() < 1e-12, "wall {w}: {} vs {a}", area[w]);
+        assert!(
+            (area[w] / a - 1.0).abs() < 1e-12,
+            "wall {w}: {} vs {a}",
+            area[w]
+        );
     }
     let (stress, force) = (read("box", "stress"), read("box", "force_n"));
     assert!(force[0] > 0.0 && (stress[0] - force[0] / 2e-6).abs() < 1e-9 * stress[0]);
@@ -323,7 +359,10 @@ fn dem_walls_have_real_areas_or_none() {
     assert_eq!(read("given", "area_m2")[0], 4e-6);
     // Refusals name the key.
     let e = crate::error_of(&walls("material = \"steel\""));
-    assert!(e.contains("walls[0].material") && e.contains("\"rigid\""), "{e}");
+    assert!(
+        e.contains("walls[0].material") && e.contains("\"rigid\""),
+        "{e}"
+    );
     let e = crate::error_of(&walls("material = { young = -1.0 }"));
     assert!(e.contains("walls[0].material.young"), "{e}");
     let e = crate::error_of(&walls("area = 0.0"));

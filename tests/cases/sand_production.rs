@@ -70,7 +70,12 @@ fn a_tiny_run_keeps_its_mass_and_loses_grains_only_through_the_hole() {
     assert!(f("broken_bonds") >= 1.0, "no bond broke");
     let one = dir.path().join("one");
     let s1 = crate::run_in(&case, &one, 1);
-    for k in ["produced_mass_kg", "broken_bonds", "final_porosity", "steps"] {
+    for k in [
+        "produced_mass_kg",
+        "broken_bonds",
+        "final_porosity",
+        "steps",
+    ] {
         assert_eq!(s1[k], s[k], "1 and 2 threads: {k}");
     }
     let (a, b) = (

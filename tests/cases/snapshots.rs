@@ -49,22 +49,48 @@ fn the_in_run_network_and_permeability_equal_the_offline_ones() {
     assert_eq!(names.len() as u64, s["snapshots"].as_u64().unwrap());
     for (k, n) in names.iter().enumerate() {
         let g = f.group(&format!("snapshots/{n}")).unwrap();
-        for sub in ["particles", "bonds", "contacts", "walls", "fragments", "network"] {
+        for sub in [
+            "particles",
+            "bonds",
+            "contacts",
+            "walls",
+            "fragments",
+            "network",
+        ] {
             assert!(g.link_exists(sub), "{n}/{sub}");
         }
         let with_fluid = k % 2 == 0 || k == names.len() - 1;
         assert_eq!(g.link_exists("fluid"), with_fluid, "{n}/fluid");
         // The fragments' masses add up to the grains present.
-        let m: f64 = g.dataset("fragments/mass_kg").unwrap().read_raw::<f64>().unwrap().iter().sum();
-        let p: f64 = g.dataset("particles/mass").unwrap().read_raw::<f64>().unwrap().iter().sum();
-        assert!((m - p).abs() <= 1e-12 * p, "{n}: fragments {m} ≠ grains {p}");
+        let m: f64 = g
+            .dataset("fragments/mass_kg")
+            .unwrap()
+            .read_raw::<f64>()
+            .unwrap()
+            .iter()
+            .sum();
+        let p: f64 = g
+            .dataset("particles/mass")
+            .unwrap()
+            .read_raw::<f64>()
+            .unwrap()
+            .iter()
+            .sum();
+        assert!(
+            (m - p).abs() <= 1e-12 * p,
+            "{n}: fragments {m} ≠ grains {p}"
+        );
     }
     drop(f);
 
     // The network: the in-run rows are lbdem network's, value for value.
     let in_run = series(&results, "network_");
     assert!(in_run.len() > 20, "{} network series", in_run.len());
-    let time = &in_run.iter().find(|(n, _)| n == "network_time_s").unwrap().1;
+    let time = &in_run
+        .iter()
+        .find(|(n, _)| n == "network_time_s")
+        .unwrap()
+        .1;
     assert_eq!(time.len(), names.len());
     let copy = dir.path().join("copy.h5");
     std::fs::copy(&results, &copy).unwrap();
@@ -88,7 +114,11 @@ fn the_in_run_network_and_permeability_equal_the_offline_ones() {
         assert_eq!(a, b, "{n}: in the run vs lbdem network");
     }
     // Something happened between the snapshots: the network changed.
-    let lost = &in_run.iter().find(|(n, _)| n == "network_lost_contacts").unwrap().1;
+    let lost = &in_run
+        .iter()
+        .find(|(n, _)| n == "network_lost_contacts")
+        .unwrap()
+        .1;
     assert!(lost.iter().sum::<f64>() > 0.0, "no contact was lost");
 
     // The sample's permeability: every in-run value is the permeability kind's on the
@@ -99,7 +129,9 @@ fn the_in_run_network_and_permeability_equal_the_offline_ones() {
     assert!(t.len() >= 3, "{} permeability evaluations", t.len());
     assert!(get("structure_converged").iter().all(|&c| c == 1.0));
     let last = format!("{steps:09}");
-    let toml = out.join("structures").join(format!("structure_{last}.toml"));
+    let toml = out
+        .join("structures")
+        .join(format!("structure_{last}.toml"));
     let kind = crate::run_summary(&Case::load(&toml).unwrap());
     assert_eq!(
         kind["permeability_m2"].as_f64().unwrap().to_bits(),
@@ -108,13 +140,16 @@ fn the_in_run_network_and_permeability_equal_the_offline_ones() {
         toml.display()
     );
     assert_eq!(
-        s["structure_permeability_final_m2"].as_f64().unwrap().to_bits(),
+        s["structure_permeability_final_m2"]
+            .as_f64()
+            .unwrap()
+            .to_bits(),
         k.last().unwrap().to_bits()
     );
     // A loose sand pack: Kozeny–Carman's order of magnitude (1 mm grains, φ ≈ 0.45).
     assert!(k.iter().all(|&k| k > 1e-10 && k < 1e-8), "{k:?}");
-    let share = s["structure_permeability_seconds"].as_f64().unwrap()
-        / s["wall_time_s"].as_f64().unwrap();
+    let share =
+        s["structure_permeability_seconds"].as_f64().unwrap() / s["wall_time_s"].as_f64().unwrap();
     eprintln!("permeability: {k:?}, {:.1}% of the run", 100.0 * share);
 
     // Produced sand by two definitions: what left through the hole is part of what
@@ -139,13 +174,22 @@ fn the_in_run_network_and_permeability_equal_the_offline_ones() {
         ("particles", names.len()),
         ("contacts", names.len()),
         ("bonds", names.len()),
-        ("fluid", names.len().div_ceil(2) + usize::from(names.len() % 2 == 0)),
+        (
+            "fluid",
+            names.len().div_ceil(2) + usize::from(names.len() % 2 == 0),
+        ),
     ] {
         let pvd = std::fs::read_to_string(out.join("paraview").join(format!("{collection}.pvd")))
             .unwrap();
         assert_eq!(pvd.matches("<DataSet").count(), frames, "{collection}.pvd");
         for line in pvd.lines().filter(|l| l.contains("<DataSet")) {
-            let file = line.split("file=\"").nth(1).unwrap().split('"').next().unwrap();
+            let file = line
+                .split("file=\"")
+                .nth(1)
+                .unwrap()
+                .split('"')
+                .next()
+                .unwrap();
             assert!(out.join("paraview").join(file).exists(), "{file}");
         }
     }

@@ -27,7 +27,9 @@ fn series(text: &str, names: &[&str]) -> Vec<Vec<f64>> {
 }
 
 fn example(name: &str) -> String {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/validation").join(name);
+    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("examples/validation")
+        .join(name);
     std::fs::read_to_string(p).unwrap()
 }
 
@@ -84,7 +86,15 @@ fn chung_ooi_test2_sphere_on_a_rigid_plane_follows_hertz() {
         ("magnesium alloy", mg, (1800.0, 4.0e10, 0.35)),
     ] {
         let (tc, dmax, fmax) = hertz(rho, e, nu, 0.1, 0.2);
-        let c = series(&text, &["time_s", "wall_0_force_n", "max_overlap_m", "kinetic_energy_j"]);
+        let c = series(
+            &text,
+            &[
+                "time_s",
+                "wall_0_force_n",
+                "max_overlap_m",
+                "kinetic_energy_j",
+            ],
+        );
         let got_tc = contact_duration(&c[0], &c[1]);
         let got_d = c[2].iter().copied().fold(0.0, f64::max);
         let got_f = c[1].iter().copied().fold(0.0, f64::max);
@@ -95,10 +105,20 @@ fn chung_ooi_test2_sphere_on_a_rigid_plane_follows_hertz() {
             100.0 * (got_d / dmax - 1.0),
             100.0 * (got_f / fmax - 1.0),
         );
-        for (what, got, want) in [("t_c", got_tc, tc), ("δ_max", got_d, dmax), ("F_max", got_f, fmax)] {
-            assert!((got / want - 1.0).abs() < 0.01, "{name}: {what} {got:e} vs {want:e}");
+        for (what, got, want) in [
+            ("t_c", got_tc, tc),
+            ("δ_max", got_d, dmax),
+            ("F_max", got_f, fmax),
+        ] {
+            assert!(
+                (got / want - 1.0).abs() < 0.01,
+                "{name}: {what} {got:e} vs {want:e}"
+            );
         }
-        assert!((e_rebound - 1.0).abs() < 0.01, "{name}: elastic rebound {e_rebound}");
+        assert!(
+            (e_rebound - 1.0).abs() < 0.01,
+            "{name}: elastic rebound {e_rebound}"
+        );
     }
 }
 
@@ -119,13 +139,22 @@ fn chung_ooi_test3_rebound_is_the_calibrated_restitution() {
             let case = text.replace("restitution = 0.6", &format!("restitution = {cor:.1}"));
             let c = series(&case, &["time_s", "wall_0_force_n", "kinetic_energy_j"]);
             let got = (c[2].last().unwrap() / c[2][0]).sqrt();
-            eprintln!("{name}: e {cor} → rebound {got:.5} ({:+.3}%)", 100.0 * (got / cor - 1.0));
-            assert!((got / cor - 1.0).abs() < 0.01, "{name}: e {cor}: rebound {got}");
+            eprintln!(
+                "{name}: e {cor} → rebound {got:.5} ({:+.3}%)",
+                100.0 * (got / cor - 1.0)
+            );
+            assert!(
+                (got / cor - 1.0).abs() < 0.01,
+                "{name}: e {cor}: rebound {got}"
+            );
             if cor == 1.0 {
                 let (tc, _, _) = hertz(rho, e, nu, 2.5e-3, 3.9);
                 let got_tc = contact_duration(&c[0], &c[1]);
                 eprintln!("{name}: t_c {got_tc:.5e} vs {tc:.5e} s");
-                assert!((got_tc / tc - 1.0).abs() < 0.01, "{name}: t_c {got_tc:e} vs {tc:e}");
+                assert!(
+                    (got_tc / tc - 1.0).abs() < 0.01,
+                    "{name}: t_c {got_tc:e} vs {tc:e}"
+                );
             }
         }
     }

@@ -331,7 +331,11 @@ impl DemSystem {
                 self.neighbors.first[k] as usize,
                 self.neighbors.second[k] as usize,
             );
-            Some((i, j, ri_rj(p, i, j) - (p.position[j] - p.position[i]).norm()))
+            Some((
+                i,
+                j,
+                ri_rj(p, i, j) - (p.position[j] - p.position[i]).norm(),
+            ))
         })
     }
 
@@ -365,14 +369,22 @@ impl DemSystem {
             }
         };
         for (i, j, d) in self.unbonded_pairs() {
-            see(d / p.radius[i].min(p.radius[j]), p.id[i], Touching::Particle(p.id[j]));
+            see(
+                d / p.radius[i].min(p.radius[j]),
+                p.id[i],
+                Touching::Particle(p.id[j]),
+            );
         }
         for (k, wall) in self.walls.iter().enumerate() {
             for i in 0..p.len() {
                 let x = &p.position[i];
                 let gap = wall.distance(x);
                 if gap >= 0.0 && !wall.in_hole(x) {
-                    see((p.radius[i] - gap) / p.radius[i], p.id[i], Touching::Wall(k));
+                    see(
+                        (p.radius[i] - gap) / p.radius[i],
+                        p.id[i],
+                        Touching::Wall(k),
+                    );
                 }
             }
         }

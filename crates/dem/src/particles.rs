@@ -82,7 +82,9 @@ impl TryFrom<Stored> for Particles {
             s.fixed.len(),
         ];
         if lengths.iter().any(|&l| l != n) {
-            return Err(format!("particle arrays of unequal lengths ({n} ids, {lengths:?})"));
+            return Err(format!(
+                "particle arrays of unequal lengths ({n} ids, {lengths:?})"
+            ));
         }
         let index: HashMap<u64, usize> = s.id.iter().enumerate().map(|(i, &id)| (id, i)).collect();
         if index.len() != n || s.id.iter().any(|&id| id >= s.next) {

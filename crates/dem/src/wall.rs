@@ -73,8 +73,7 @@ impl Wall {
 
     /// The area of its hole (m²); 0 without one.
     pub fn hole_area(&self) -> Real {
-        self.hole
-            .map_or(0.0, |(_, r)| std::f64::consts::PI * r * r)
+        self.hole.map_or(0.0, |(_, r)| std::f64::consts::PI * r * r)
     }
 
     /// Compressive normal force of the particles on the wall in the last step (N).
