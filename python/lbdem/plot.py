@@ -178,7 +178,7 @@ def force_chains(source, snapshot=-1, strong_factor: float = 1.0, contacts: Opti
     from mpl_toolkits.mplot3d.art3d import Line3DCollection
 
     if weak:
-        ax.add_collection3d(Line3DCollection(weak, colors="0.75", linewidths=0.5))
+        ax.add_collection3d(Line3DCollection(weak, colors="0.65", linewidths=0.7))
     if strong:
         ax.add_collection3d(Line3DCollection(strong, colors="k", linewidths=2.0))
     if len(pos):

@@ -1903,7 +1903,7 @@ impl Model for SandModel {
             json!(tr.structure_k0.zip(tr.structure_k).map(|(a, b)| b / a)),
         );
         m.insert(
-            "structure_permeability_seconds".into(),
+            "structure_permeability_wall_time_s".into(),
             json!(self.structure_seconds),
         );
         m.insert("snapshots".into(), json!(self.recorder.state.count));

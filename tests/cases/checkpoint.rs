@@ -75,7 +75,7 @@ fn assert_same_run(a: &Path, b: &Path, what: &str) {
         "threads",
         "mlups",
         "resumed_from_step",
-        "structure_permeability_seconds",
+        "structure_permeability_wall_time_s",
     ];
     for (k, v) in &sa {
         if !own.contains(&k.as_str()) {

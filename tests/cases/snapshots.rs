@@ -32,7 +32,7 @@ fn series(path: &Path, prefix: &str) -> Vec<(String, Vec<f64>)> {
 #[test]
 fn the_in_run_network_and_permeability_equal_the_offline_ones() {
     let _io = crate::io_lock();
-    let text = format!("{TINY}\n[snapshots]\ninterval = 0.0008\nfluid_every = 2\n");
+    let text = format!("{TINY}\n[snapshots]\ninterval = 0.0008\nfluid_every = 2\npermeability_every = 2\n");
     let case = Case::parse(&text, None).unwrap();
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");
@@ -149,7 +149,7 @@ fn the_in_run_network_and_permeability_equal_the_offline_ones() {
     // A loose sand pack: Kozeny–Carman's order of magnitude (1 mm grains, φ ≈ 0.45).
     assert!(k.iter().all(|&k| k > 1e-10 && k < 1e-8), "{k:?}");
     let share =
-        s["structure_permeability_seconds"].as_f64().unwrap() / s["wall_time_s"].as_f64().unwrap();
+        s["structure_permeability_wall_time_s"].as_f64().unwrap() / s["wall_time_s"].as_f64().unwrap();
     eprintln!("permeability: {k:?}, {:.1}% of the run", 100.0 * share);
 
     // Produced sand by two definitions: what left through the hole is part of what
