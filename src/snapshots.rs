@@ -266,9 +266,28 @@ impl Recorder {
             let row: Vec<(&str, f64)> = row.iter().map(|(k, v)| (k.as_str(), *v)).collect();
             results.append_to("network_time_s", time, &row)?;
             let hist: Vec<u64> = m.degree.histogram.iter().map(|&h| h as u64).collect();
+            // The strong contacts ruptured (lost or weakened) and the contacts that
+            // turned strong (from weak or new) since the previous snapshot, by ids.
+            let pairs = |lists: &[&Vec<(u64, u64)>]| -> (Vec<u64>, Vec<u64>) {
+                lists.iter().flat_map(|l| l.iter().copied()).unzip()
+            };
+            let (ri, rj, oi, oj) = match &ev {
+                Some(e) => {
+                    let (ri, rj) = pairs(&[&e.ruptured_lost, &e.ruptured_weakened]);
+                    let (oi, oj) = pairs(&[&e.reorganised_from_weak, &e.reorganised_new]);
+                    (ri, rj, oi, oj)
+                }
+                None => Default::default(),
+            };
             results.write_columns(
                 &format!("{group}/network"),
-                &[Column::U64("degree_histogram", &hist)],
+                &[
+                    Column::U64("degree_histogram", &hist),
+                    Column::U64("ruptured_i", &ri),
+                    Column::U64("ruptured_j", &rj),
+                    Column::U64("reorganised_i", &oi),
+                    Column::U64("reorganised_j", &oj),
+                ],
             )?;
             self.state.previous = Some(
                 contacts

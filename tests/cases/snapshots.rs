@@ -32,7 +32,9 @@ fn series(path: &Path, prefix: &str) -> Vec<(String, Vec<f64>)> {
 #[test]
 fn the_in_run_network_and_permeability_equal_the_offline_ones() {
     let _io = crate::io_lock();
-    let text = format!("{TINY}\n[snapshots]\ninterval = 0.0008\nfluid_every = 2\npermeability_every = 2\n");
+    let text = format!(
+        "{TINY}\n[snapshots]\ninterval = 0.0008\nfluid_every = 2\npermeability_every = 2\n"
+    );
     let case = Case::parse(&text, None).unwrap();
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");
@@ -120,6 +122,28 @@ fn the_in_run_network_and_permeability_equal_the_offline_ones() {
         .unwrap()
         .1;
     assert!(lost.iter().sum::<f64>() > 0.0, "no contact was lost");
+    // The ruptures and reorganisations counted are the pairs listed by ids.
+    let col = |n: &str| &in_run.iter().find(|(m, _)| m == n).unwrap().1;
+    let f = hdf5::File::open(&results).unwrap();
+    for (k, n) in names.iter().enumerate() {
+        let len = |d: &str| {
+            f.dataset(&format!("snapshots/{n}/network/{d}"))
+                .unwrap()
+                .size() as f64
+        };
+        assert_eq!(
+            len("ruptured_i"),
+            col("network_ruptures")[k],
+            "{n}: ruptures"
+        );
+        assert_eq!(len("ruptured_j"), col("network_ruptures")[k]);
+        assert_eq!(
+            len("reorganised_i"),
+            col("network_reorganisations")[k],
+            "{n}: reorganisations"
+        );
+    }
+    drop(f);
 
     // The sample's permeability: every in-run value is the permeability kind's on the
     // structure written, bit for bit.
@@ -148,8 +172,8 @@ fn the_in_run_network_and_permeability_equal_the_offline_ones() {
     );
     // A loose sand pack: Kozeny–Carman's order of magnitude (1 mm grains, φ ≈ 0.45).
     assert!(k.iter().all(|&k| k > 1e-10 && k < 1e-8), "{k:?}");
-    let share =
-        s["structure_permeability_wall_time_s"].as_f64().unwrap() / s["wall_time_s"].as_f64().unwrap();
+    let share = s["structure_permeability_wall_time_s"].as_f64().unwrap()
+        / s["wall_time_s"].as_f64().unwrap();
     eprintln!("permeability: {k:?}, {:.1}% of the run", 100.0 * share);
 
     // Produced sand by two definitions: what left through the hole is part of what
