@@ -17,6 +17,7 @@ mod geometry;
 mod lanes;
 pub mod lattice;
 mod psm;
+pub mod shanchen;
 mod solver;
 mod streaming;
 

@@ -1,0 +1,366 @@
+//! Shan–Chen two-component flow (docs/model.md §3; the paper's Eqs. 13–20): two
+//! populations σ = 0 (wetting, "water") and 1 (non-wetting, "oil") on D3Q19, each with
+//! its own τ_σ; a common velocity (Eq. 16) shifted by each component's force (the
+//! velocity-shift forcing of Eq. 15); the fluid–fluid force with coupling `G` (Eq. 19,
+//! ψ = ρ) and the fluid–solid adhesion `G_s^σ` (Eq. 20); an external acceleration per
+//! component. Periodic in every direction, halfway bounce-back on solid nodes.
+//!
+//! Each step is three passes over the lattice — densities, collision in place, pull
+//! streaming into a second array — each parallel over nodes with no reduction, so that
+//! the result does not depend on the thread count. The populations are stored node
+//! by node (`f[node * 19 + q]`). This is the reference implementation the
+//! validations run; it does not yet have the single-phase engine's AA pattern.
+
+use std::sync::Arc;
+
+use rayon::prelude::*;
+
+use crate::Real;
+use crate::lattice::{C, CS2, OPP, Q, W};
+
+/// The two components' parameters (lattice units).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct TwoComponentParams {
+    /// Relaxation times τ_σ (ν_σ = c_s² (τ_σ − ½)).
+    pub tau: [Real; 2],
+    /// Fluid–fluid coupling G = G₀₁ = G₁₀ (G_σσ = 0), Eq. 19; positive: the components
+    /// repel.
+    pub g: Real,
+    /// Adhesion G_s^σ of each component to the solid, Eq. 20: negative attracts.
+    pub g_solid: [Real; 2],
+    /// External acceleration of each component (a force density ρ_σ a_σ).
+    pub acceleration: [[Real; 3]; 2],
+}
+
+/// A two-component lattice.
+pub struct TwoComponent {
+    dims: [usize; 3],
+    solid: Vec<bool>,
+    /// Post-streaming populations of each component, `node * Q + q`.
+    f: [Vec<Real>; 2],
+    /// The streaming target.
+    next: [Vec<Real>; 2],
+    /// Densities of the last density pass (0 on solid nodes).
+    rho: [Vec<Real>; 2],
+    params: TwoComponentParams,
+    steps: u64,
+    pool: Option<Arc<rayon::ThreadPool>>,
+    /// `near[i * Q + q]`: the neighbour of node i along c_q (periodic).
+    near: Vec<u32>,
+    /// The forces of the last collision, per node and component.
+    forces: Vec<[[Real; 3]; 2]>,
+}
+
+/// The equilibrium of density `rho` and velocity `u` in direction `q`.
+#[inline(always)]
+fn feq(q: usize, rho: Real, u: [Real; 3]) -> Real {
+    let c = C[q];
+    let cu = c[0] as Real * u[0] + c[1] as Real * u[1] + c[2] as Real * u[2];
+    let uu = u[0] * u[0] + u[1] * u[1] + u[2] * u[2];
+    W[q] * rho * (1.0 + 3.0 * cu + 4.5 * cu * cu - 1.5 * uu)
+}
+
+impl TwoComponent {
+    /// A lattice of `dims` with solid nodes `solid` (x fastest), the components at rest
+    /// with the densities `density(node) = [ρ₀, ρ₁]` (ignored on solid nodes).
+    pub fn new(
+        dims: [usize; 3],
+        solid: Vec<bool>,
+        params: TwoComponentParams,
+        density: impl Fn(usize) -> [Real; 2] + Sync,
+    ) -> Self {
+        let n = dims[0] * dims[1] * dims[2];
+        assert_eq!(solid.len(), n, "one solid flag per node");
+        let mut f = [vec![0.0; n * Q], vec![0.0; n * Q]];
+        for (s, fs) in f.iter_mut().enumerate() {
+            fs.par_chunks_mut(Q).enumerate().for_each(|(i, node)| {
+                if !solid[i] {
+                    let r = density(i)[s];
+                    for (q, v) in node.iter_mut().enumerate() {
+                        *v = feq(q, r, [0.0; 3]);
+                    }
+                }
+            });
+        }
+        assert!(
+            n < u32::MAX as usize,
+            "lattice too large for 32-bit neighbour indices"
+        );
+        let mut near = vec![0u32; n * Q];
+        near.par_chunks_mut(Q).enumerate().for_each(|(i, row)| {
+            for (q, v) in row.iter_mut().enumerate() {
+                *v = Self::neighbour(dims, i, C[q]) as u32;
+            }
+        });
+        let mut this = Self {
+            dims,
+            near,
+            forces: vec![[[0.0; 3]; 2]; n],
+            next: f.clone(),
+            f,
+            rho: [vec![0.0; n], vec![0.0; n]],
+            solid,
+            params,
+            steps: 0,
+            pool: None,
+        };
+        this.densities();
+        this
+    }
+
+    /// Runs on `pool` instead of rayon's global pool.
+    pub fn with_pool(mut self, pool: Arc<rayon::ThreadPool>) -> Self {
+        self.pool = Some(pool);
+        self
+    }
+
+    fn install<R: Send>(&self, op: impl FnOnce() -> R + Send) -> R {
+        match &self.pool {
+            Some(p) => p.install(op),
+            None => op(),
+        }
+    }
+
+    /// Lattice size.
+    pub fn dims(&self) -> [usize; 3] {
+        self.dims
+    }
+
+    /// Steps done.
+    pub fn steps(&self) -> u64 {
+        self.steps
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &TwoComponentParams {
+        &self.params
+    }
+
+    /// Whether node `i` is solid.
+    pub fn is_solid(&self, i: usize) -> bool {
+        self.solid[i]
+    }
+
+    /// The index of node (x, y, z).
+    pub fn index(&self, x: usize, y: usize, z: usize) -> usize {
+        x + self.dims[0] * (y + self.dims[1] * z)
+    }
+
+    /// The neighbour of node `i` along `c` (periodic).
+    #[inline(always)]
+    fn neighbour(dims: [usize; 3], i: usize, c: [i32; 3]) -> usize {
+        let [nx, ny, nz] = dims;
+        let (x, y, z) = (i % nx, (i / nx) % ny, i / (nx * ny));
+        let w = |v: usize, d: i32, n: usize| ((v as i64 + d as i64).rem_euclid(n as i64)) as usize;
+        w(x, c[0], nx) + nx * (w(y, c[1], ny) + ny * w(z, c[2], nz))
+    }
+
+    /// Density of each component at every node (0 on solid nodes), as of the last step.
+    pub fn density(&self, component: usize) -> &[Real] {
+        &self.rho[component]
+    }
+
+    /// Total mass of each component.
+    pub fn mass(&self) -> [Real; 2] {
+        let sum = |s: usize| -> Real {
+            // In node order, so that the sum does not depend on the thread count.
+            self.f[s].iter().sum()
+        };
+        [sum(0), sum(1)]
+    }
+
+    fn densities(&mut self) {
+        let (f, solid) = (&self.f, &self.solid);
+        let rho = &mut self.rho;
+        let pool = self.pool.clone();
+        let mut run = || {
+            for s in 0..2 {
+                rho[s].par_iter_mut().enumerate().for_each(|(i, r)| {
+                    *r = if solid[i] {
+                        0.0
+                    } else {
+                        f[s][i * Q..(i + 1) * Q].iter().sum()
+                    };
+                });
+            }
+        };
+        match pool {
+            Some(p) => p.install(run),
+            None => run(),
+        }
+    }
+
+    /// The force on each component at fluid node `i` (Eqs. 19–20 and the external
+    /// one), from the densities of the last density pass.
+    pub fn forces(&self, i: usize) -> [[Real; 3]; 2] {
+        let p = &self.params;
+        let (mut near, mut wall) = ([[0.0; 3]; 2], [0.0; 3]);
+        for q in 1..Q {
+            let j = self.near[i * Q + q] as usize;
+            let c = C[q];
+            for d in 0..3 {
+                let e = W[q] * c[d] as Real;
+                near[0][d] += e * self.rho[0][j];
+                near[1][d] += e * self.rho[1][j];
+                if self.solid[j] {
+                    wall[d] += e;
+                }
+            }
+        }
+        let mut out = [[0.0; 3]; 2];
+        for s in 0..2 {
+            let r = self.rho[s][i];
+            let other = near[1 - s];
+            for d in 0..3 {
+                out[s][d] =
+                    -r * (p.g * other[d] + p.g_solid[s] * wall[d]) + r * p.acceleration[s][d];
+            }
+        }
+        out
+    }
+
+    /// The whole fluid's density and velocity at node `i` (Eqs. 17–18):
+    /// `u = (Σ_σ ρ_σ u_σ + ½ Σ_σ F_σ) / ρ`; zeros on solid nodes.
+    pub fn velocity(&self, i: usize) -> (Real, [Real; 3]) {
+        if self.solid[i] {
+            return (0.0, [0.0; 3]);
+        }
+        let f = self.forces(i);
+        let rho = self.rho[0][i] + self.rho[1][i];
+        let mut u = [0.0; 3];
+        for s in 0..2 {
+            let j = self.momentum(s, i);
+            for d in 0..3 {
+                u[d] += j[d] + 0.5 * f[s][d];
+            }
+        }
+        (rho, u.map(|v| v / rho))
+    }
+
+    /// `Σ_q f_σ c_q` of component `s` at node `i`.
+    pub fn momentum(&self, s: usize, i: usize) -> [Real; 3] {
+        let node = &self.f[s][i * Q..(i + 1) * Q];
+        let mut j = [0.0; 3];
+        for (q, v) in node.iter().enumerate() {
+            for d in 0..3 {
+                j[d] += v * C[q][d] as Real;
+            }
+        }
+        j
+    }
+
+    /// The pressure at node `i`: `c_s² (ρ₀ + ρ₁) + c_s² G ρ₀ ρ₁`.
+    pub fn pressure(&self, i: usize) -> Real {
+        let (a, b) = (self.rho[0][i], self.rho[1][i]);
+        CS2 * (a + b) + CS2 * self.params.g * a * b
+    }
+
+    /// One step: collision (with the forces of the current densities), streaming,
+    /// bounce-back, then the new densities.
+    pub fn step(&mut self) {
+        let n = self.solid.len();
+        let p = self.params;
+        // Collision into `next` (node-local: reads the densities of the neighbours).
+        let forces: Vec<[[Real; 3]; 2]> = self.install(|| {
+            (0..n)
+                .into_par_iter()
+                .map(|i| {
+                    if self.solid[i] {
+                        [[0.0; 3]; 2]
+                    } else {
+                        self.forces(i)
+                    }
+                })
+                .collect()
+        });
+        {
+            let (f, rho, solid) = (&self.f, &self.rho, &self.solid);
+            let [n0, n1] = &mut self.next;
+            let mut run = || {
+                n0.par_chunks_mut(Q)
+                    .zip(n1.par_chunks_mut(Q))
+                    .enumerate()
+                    .for_each(|(i, (a, b))| {
+                        if solid[i] {
+                            return;
+                        }
+                        let post = [a, b];
+                        let j = [
+                            momentum_of(&f[0][i * Q..(i + 1) * Q]),
+                            momentum_of(&f[1][i * Q..(i + 1) * Q]),
+                        ];
+                        let r = [rho[0][i], rho[1][i]];
+                        let mut common = [0.0; 3];
+                        let mut weight = 0.0;
+                        for s in 0..2 {
+                            weight += r[s] / p.tau[s];
+                            for d in 0..3 {
+                                common[d] += j[s][d] / p.tau[s];
+                            }
+                        }
+                        let common = common.map(|v| if weight > 0.0 { v / weight } else { 0.0 });
+                        for s in 0..2 {
+                            let mut u = common;
+                            if r[s] > 0.0 {
+                                for d in 0..3 {
+                                    u[d] += p.tau[s] * forces[i][s][d] / r[s];
+                                }
+                            }
+                            let omega = 1.0 / p.tau[s];
+                            let src = &f[s][i * Q..(i + 1) * Q];
+                            for q in 0..Q {
+                                post[s][q] = src[q] - omega * (src[q] - feq(q, r[s], u));
+                            }
+                        }
+                    });
+            };
+            match &self.pool {
+                Some(pool) => pool.install(run),
+                None => run(),
+            }
+        }
+        self.forces = forces;
+        // Pull streaming from `next` into `f`, bounce-back from solid neighbours.
+        {
+            let (post, solid, near) = (&self.next, &self.solid, &self.near);
+            let [f0, f1] = &mut self.f;
+            let mut run = || {
+                f0.par_chunks_mut(Q)
+                    .zip(f1.par_chunks_mut(Q))
+                    .enumerate()
+                    .for_each(|(i, (a, b))| {
+                        if solid[i] {
+                            return;
+                        }
+                        let dst = [a, b];
+                        for q in 0..Q {
+                            let from = near[i * Q + OPP[q]] as usize;
+                            for s in 0..2 {
+                                dst[s][q] = if solid[from] {
+                                    post[s][i * Q + OPP[q]]
+                                } else {
+                                    post[s][from * Q + q]
+                                };
+                            }
+                        }
+                    });
+            };
+            match &self.pool {
+                Some(pool) => pool.install(run),
+                None => run(),
+            }
+        }
+        self.densities();
+        self.steps += 1;
+    }
+}
+
+fn momentum_of(node: &[Real]) -> [Real; 3] {
+    let mut j = [0.0; 3];
+    for (q, v) in node.iter().enumerate() {
+        for d in 0..3 {
+            j[d] += v * C[q][d] as Real;
+        }
+    }
+    j
+}
