@@ -169,8 +169,7 @@ fn main() {
         })
         .collect();
     let tn = median(net);
-    let dir = tempfile::tempdir().expect("a temporary folder");
-    let (perm, perm_steps, perm_cells) = structure_permeability(&case, sys, dir.path(), threads);
+
     let t: toml::Table = toml::from_str(&case.source).expect("the case");
     let duration = t["run"]["duration"].as_float().expect("run.duration");
     let run_steps = (duration / dt).ceil();
@@ -184,6 +183,8 @@ fn main() {
         run_steps / 10.0,
         between
     );
+    let dir = tempfile::tempdir().expect("a temporary folder");
+    let (perm, perm_steps, perm_cells) = structure_permeability(&case, sys, dir.path(), threads);
     println!(
         "sample permeability     {:9.2} s   ({perm_steps} steps on {perm_cells} cells; {:.1}% of the steps between snapshots; the default evaluates every 2nd snapshot)",
         perm,

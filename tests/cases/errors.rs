@@ -263,3 +263,17 @@ fn docs_errors_table_is_true() {
     }
     assert!(rows >= 20, "{rows} rows");
 }
+
+/// A `[snapshots]` key a kind does not read is refused, naming it and what it reads.
+#[test]
+fn snapshot_keys_a_kind_does_not_read_are_refused() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let packing = std::fs::read_to_string(root.join("examples/packing_small.toml")).unwrap();
+    let e = error_of(&format!("{packing}\n[snapshots]\ninterval = 0.01\n"));
+    assert!(
+        e.contains("snapshots.interval") && e.contains("reads snapshots.paraview only"),
+        "{e}"
+    );
+    let ok = format!("{packing}\n[snapshots]\nparaview = false\n");
+    Case::parse(&ok, None).unwrap();
+}
