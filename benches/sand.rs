@@ -145,18 +145,7 @@ fn main() {
     );
 
     // What a snapshot adds.
-    let contacts: Vec<network::Contact> = sys
-        .dem
-        .contacts()
-        .into_iter()
-        .map(|c| network::Contact {
-            i: c.i,
-            j: c.j,
-            normal_force: c.normal_force,
-            tangential_force: c.tangential_force,
-            bonded: c.bonded,
-        })
-        .collect();
+    let contacts = lbdem::snapshots::contacts_of(&sys.dem);
     let ids = sys.dem.particles.id.clone();
     let options = network::NetworkOptions::default();
     let net: Vec<f64> = (0..reps)
@@ -184,23 +173,25 @@ fn main() {
         between
     );
     let dir = tempfile::tempdir().expect("a temporary folder");
-    let (perm, perm_steps, perm_cells) = structure_permeability(&case, sys, dir.path(), threads);
+    let (perm, perm_steps, perm_cells) = structure_permeability(&case, sys, dir.path(), &pool);
     println!(
-        "sample permeability     {:9.2} s   ({perm_steps} steps on {perm_cells} cells; {:.1}% of the steps between snapshots; the default evaluates every 2nd snapshot)",
+        "sample permeability     {:9.2} s   ({perm_steps} steps on {perm_cells} cells; {:.1}% of the steps between snapshots; the default evaluates the first, middle and last snapshot)",
         perm,
         100.0 * perm / between
     );
 }
 
-/// One evaluation of the sample's permeability as the run makes it: the grains of the
-/// sample region and their mirror images about the outlet plane, periodic, solved by
-/// the `permeability` kind. Returns its wall time (s), steps and cells.
+/// One evaluation of the sample's permeability as the run makes it
+/// (`SampleStructure::write` and `solve_structure`, docs/sand_production.md), the
+/// upstream face at the rearmost grain's back. Returns its wall time (s), steps and
+/// cells.
 fn structure_permeability(
     case: &Case,
     sys: &coupling::CoupledSystem,
     dir: &std::path::Path,
-    threads: usize,
+    pool: &std::sync::Arc<rayon::ThreadPool>,
 ) -> (f64, u64, usize) {
+    use lbdem::kinds::sand_production::{BrineSection, SampleStructure, solve_structure};
     let t: toml::Table = toml::from_str(&case.source).expect("the case");
     let len = t["domain"]["length"].as_float().expect("domain.length");
     let width = t["domain"]["width"].as_float().expect("domain.width");
@@ -209,43 +200,22 @@ fn structure_permeability(
     let face = (0..p.len())
         .map(|i| p.position[i].x - p.radius[i])
         .fold(len, f64::min);
-    let half = ((len - face) / dx).round();
-    let x0 = len - half * dx;
-    let mut csv = String::from("x,y,z,r\n");
-    for i in 0..p.len() {
-        let c = p.position[i];
-        if c.x >= x0 {
-            csv.push_str(&format!("{},{},{},{}\n", c.x, c.y, c.z, p.radius[i]));
-            csv.push_str(&format!(
-                "{},{},{},{}\n",
-                2.0 * len - c.x,
-                c.y,
-                c.z,
-                p.radius[i]
-            ));
-        }
-    }
-    std::fs::write(dir.join("structure.csv"), csv).expect("the structure");
-    let n = (width / dx).round();
-    let text = format!(
-        "kind = \"permeability\"\n[fluid]\ndensity = 1140.0\ndynamic_viscosity = 1.14e-3\n[lattice]\ndx = {dx}\ntau = 1.0\n[structure]\ntype = \"spheres\"\nfile = \"structure.csv\"\nbox_min = [{x0}, 0.0, 0.0]\nbox_max = [{}, {}, {}]\n[run]\ntolerance = 1e-5\ncheck_interval = 100\nmax_steps = 200000\n",
-        x0 + 2.0 * half * dx,
-        n * dx,
-        n * dx
-    );
-    let path = dir.join("structure.toml");
-    std::fs::write(&path, text).expect("the structure case");
-    let case = Case::load(&path).expect("the structure case parses");
-    let opts = lbdem::RunOptions {
-        threads: Some(threads),
-        progress: false,
-        ..lbdem::RunOptions::new(dir.join("out"))
+    let fluid = BrineSection::default();
+    let structure = SampleStructure {
+        particles: p,
+        outlet_x: len,
+        face_x: face,
+        extent: [width; 2],
+        dx,
+        fluid: &fluid,
+        tolerance: 1e-5,
+        time: 0.0,
     };
     let a = Instant::now();
-    let s = lbdem::run(&case, &opts)
-        .expect("the permeability run")
-        .summary;
+    let path = structure.write(dir, "bench").expect("the structure");
+    let (_, _, steps, _) = solve_structure(&path, Some(pool)).expect("the permeability solve");
     let took = a.elapsed().as_secs_f64();
-    let cells = (2.0 * half * n * n) as usize;
-    (took, s["iterations"].as_u64().unwrap_or(0), cells)
+    let half = ((len - face) / dx).round().max(2.0);
+    let n = (width / dx).round().max(4.0);
+    (took, steps, (2.0 * half * n * n) as usize)
 }

@@ -497,7 +497,7 @@ pub(crate) fn drive(
                     } else {
                         1.0
                     };
-                    stats.relative_change = (v - l).abs() / v.abs().max(f64::MIN_POSITIVE) / per;
+                    stats.relative_change = relative_change(v, l) / per;
                 }
                 last = Some(v);
                 let unit = if schedule.per_step { "/step" } else { "" };
@@ -586,6 +586,12 @@ pub(crate) fn drive(
     Ok(stats)
 }
 
+/// The relative change of a monitored value from `last` to `v`, the steady-state test
+/// of [`drive`] and [`converge`].
+fn relative_change(v: f64, last: f64) -> f64 {
+    (v - last).abs() / v.abs().max(f64::MIN_POSITIVE)
+}
+
 /// Steps `model` as [`drive`] would by its steady-state schedule — checks every
 /// `check_interval` steps, the guards, steady when the monitored value's relative
 /// change falls below the tolerance, at most `max_steps` — but with no results file,
@@ -613,7 +619,7 @@ pub(crate) fn converge(
         let Some(v) = obs.monitor else { break };
         value = v;
         if let Some(l) = last {
-            let change = (v - l).abs() / v.abs().max(f64::MIN_POSITIVE);
+            let change = relative_change(v, l);
             if schedule.tolerance.is_some_and(|tol| change < tol) {
                 converged = true;
                 break;

@@ -11,7 +11,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use dem::{DemSystem, Fragments};
-use network::{Contact, Metrics, NetworkOptions};
+use network::{Contact, NetworkOptions};
 use serde::Deserialize;
 
 use crate::case::Context;
@@ -147,9 +147,6 @@ impl SnapshotSection {
     }
 }
 
-/// A contact as a checkpoint stores it: `(i, j, normal, tangential, bonded)`.
-type StoredContact = (u64, u64, f64, f64, bool);
-
 /// What a [`Recorder`] carries from one snapshot to the next (a checkpoint holds it).
 #[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct RecorderState {
@@ -157,9 +154,8 @@ pub struct RecorderState {
     pub count: u64,
     /// The step of the last one.
     pub last_step: Option<u64>,
-    /// The previous snapshot's contacts `(i, j, normal, tangential, bonded)`, for the
-    /// ruptures and reorganisations.
-    previous: Option<Vec<StoredContact>>,
+    /// The previous snapshot's contacts, for the ruptures and reorganisations.
+    previous: Option<Vec<Contact>>,
     /// The frames `(time, file)` of each ParaView collection, by its name.
     frames: BTreeMap<String, Vec<(f64, String)>>,
 }
@@ -177,23 +173,13 @@ pub struct Recorder {
     pub state: RecorderState,
 }
 
-/// What one snapshot found.
-#[derive(Clone, Debug)]
-pub struct Taken {
-    /// Its name in `/snapshots`.
-    pub name: String,
-    /// The network metrics (when computed).
-    pub metrics: Option<Metrics>,
-    /// The bonded fragments.
-    pub fragments: Fragments,
-}
-
 /// The name of the snapshot at `step` (names sort in time order).
 pub fn snapshot_name(step: u64) -> String {
     format!("{step:09}")
 }
 
-fn contacts_of(sys: &DemSystem) -> Vec<Contact> {
+/// The contacts of `sys` as the network crate takes them.
+pub fn contacts_of(sys: &DemSystem) -> Vec<Contact> {
     sys.contacts()
         .into_iter()
         .map(|c| Contact {
@@ -218,15 +204,16 @@ impl Recorder {
     }
 
     /// Takes a snapshot of `sys` at `step`, `time`: the state into `results.h5`, the
-    /// network row into the time series, the ParaView files. Nothing (`None`) when the
-    /// last snapshot was of this step already (a run stopped at a snapshot).
+    /// network row into the time series, the ParaView files; returns the snapshot's
+    /// name. Nothing (`None`) when the last snapshot was of this step already (a run
+    /// stopped at a snapshot).
     pub fn take(
         &mut self,
         results: &mut ResultsFile,
         step: u64,
         time: f64,
         sys: &DemSystem,
-    ) -> Result<Option<Taken>, RunError> {
+    ) -> Result<Option<String>, RunError> {
         if self.state.last_step == Some(step) {
             return Ok(None);
         }
@@ -245,21 +232,12 @@ impl Recorder {
             ],
         )?;
         let contacts = contacts_of(sys);
-        let mut metrics = None;
+        let mut threshold = None;
         if self.network {
             let m = network::metrics(Some(&sys.particles.id), &contacts, &self.options);
-            let before: Option<Vec<Contact>> = self.state.previous.as_ref().map(|p| {
-                p.iter()
-                    .map(|&(i, j, normal_force, tangential_force, bonded)| Contact {
-                        i,
-                        j,
-                        normal_force,
-                        tangential_force,
-                        bonded,
-                    })
-                    .collect()
-            });
-            let ev = before
+            let ev = self
+                .state
+                .previous
                 .as_ref()
                 .map(|b| network::evolution(b, &contacts, &self.options));
             let row = crate::analysis::network_row(&m, ev.as_ref());
@@ -289,19 +267,10 @@ impl Recorder {
                     Column::U64("reorganised_j", &oj),
                 ],
             )?;
-            self.state.previous = Some(
-                contacts
-                    .iter()
-                    .map(|c| (c.i, c.j, c.normal_force, c.tangential_force, c.bonded))
-                    .collect(),
-            );
-            metrics = Some(m);
+            threshold = Some(m.chains.strong_threshold);
         }
         if self.paraview {
-            let threshold = match &metrics {
-                Some(m) => m.chains.strong_threshold,
-                None => strong_threshold(&contacts, &self.options),
-            };
+            let threshold = threshold.unwrap_or_else(|| strong_threshold(&contacts, &self.options));
             self.write_particles(
                 results.dir(),
                 &name,
@@ -312,12 +281,11 @@ impl Recorder {
                 &fragments,
             )?;
         }
+        if self.network {
+            self.state.previous = Some(contacts);
+        }
         self.state.count += 1;
-        Ok(Some(Taken {
-            name,
-            metrics,
-            fragments,
-        }))
+        Ok(Some(name))
     }
 
     /// ParaView files of `sys` alone (no snapshot in `results.h5`, no network row):
@@ -523,16 +491,9 @@ impl FluidFields {
     }
 }
 
-/// The strong-contact threshold of the network crate: `strong_factor` × the mean normal
-/// force of the edges (contacts above `force_threshold`).
+/// The strong-contact threshold of the network crate (`strong_factor` × the mean normal
+/// force of the graph's edges), when the metrics are not computed.
 fn strong_threshold(contacts: &[Contact], options: &NetworkOptions) -> f64 {
-    let edges: Vec<f64> = contacts
-        .iter()
-        .filter(|c| c.i != c.j && c.normal_force > options.force_threshold)
-        .map(|c| c.normal_force)
-        .collect();
-    if edges.is_empty() {
-        return 0.0;
-    }
-    options.strong_factor * edges.iter().sum::<f64>() / edges.len() as f64
+    let graph = network::ContactGraph::new(None, contacts, options);
+    network::force_chains(&graph, options).strong_threshold
 }

@@ -57,7 +57,7 @@ class Results:
             text = f.attrs["case_toml"]
         return Case.from_str(text if isinstance(text, str) else text.decode())
 
-    def _table(self, prefix: str, time_name: str, as_frame: Optional[bool]):
+    def _table(self, prefix: str, as_frame: Optional[bool]):
         with self._open() as f:
             ts = f["timeseries"] if "timeseries" in f else {}
             names = [k for k in ts if (k.startswith(prefix) if prefix else not k.startswith(_OTHER_TABLES))]
@@ -69,20 +69,20 @@ class Results:
         dict of 1-D arrays (``time_s`` among them); a pandas DataFrame when pandas is
         installed (or `as_frame=True`). The network and the sample's permeability have
         their own times: :meth:`network`, :meth:`structure_permeability`."""
-        return self._table("", "time_s", as_frame)
+        return self._table("", as_frame)
 
     def network(self, as_frame: Optional[bool] = None):
         """The force-chain network of every snapshot (docs/network.md): the
         ``network_*`` series beside ``network_time_s`` (the in-run metrics of particle
         runs, or what ``lbdem network`` wrote)."""
-        return self._table("network_", "network_time_s", as_frame)
+        return self._table("network_", as_frame)
 
     def structure_permeability(self, as_frame: Optional[bool] = None):
         """``sand_production``: the sample's absolute permeability at its snapshots:
         ``structure_time_s``, ``structure_permeability_m2``,
         ``structure_permeability_ratio`` (k/k₀), ``structure_porosity``,
         ``structure_steps``, ``structure_converged``."""
-        return self._table("structure_", "structure_time_s", as_frame)
+        return self._table("structure_", as_frame)
 
     def paraview(self, collection: str = "particles") -> str:
         """Path of a ParaView collection of the run (``particles``, ``contacts``,

@@ -1095,6 +1095,103 @@ impl Kind for SandProductionCase {
     }
 }
 
+/// A sample's structure for its absolute permeability (docs/sand_production.md, "The
+/// sample's permeability"): the grains whose centres lie in `[x₀, L]` — x₀ the upstream
+/// face rounded to the lattice, L the outlet plane — and their mirror images about the
+/// outlet plane, in the periodic box `[x₀, 2L − x₀] × [0, W_y] × [0, W_z]`.
+pub struct SampleStructure<'a> {
+    /// The grains.
+    pub particles: &'a dem::Particles,
+    /// The outlet plane x = L (m).
+    pub outlet_x: f64,
+    /// The sample's upstream face (m).
+    pub face_x: f64,
+    /// The lateral walls' positions W_y, W_z (m).
+    pub extent: [f64; 2],
+    /// Lattice spacing (m).
+    pub dx: f64,
+    /// The fluid (sets Δt and the SI velocities; k does not depend on it).
+    pub fluid: &'a BrineSection,
+    /// Tolerance of the steady state.
+    pub tolerance: f64,
+    /// Simulated time of the structure (s), for the case's comment.
+    pub time: f64,
+}
+
+impl SampleStructure<'_> {
+    /// Writes `structures/structure_<name>.csv` and the `permeability` case
+    /// `structures/structure_<name>.toml` in `out`; returns the case file's path.
+    pub fn write(&self, out: &std::path::Path, name: &str) -> Result<std::path::PathBuf, RunError> {
+        use std::fmt::Write as _;
+        let (dx, len) = (self.dx, self.outlet_x);
+        let half = (((len - self.face_x) / dx).round() as i64).max(2) as f64;
+        let x0 = len - half * dx;
+        let cells = |w: f64| ((w / dx).round() as i64).max(4) as f64;
+        let (ny, nz) = (cells(self.extent[0]), cells(self.extent[1]));
+        let p = self.particles;
+        let mut csv = String::from("x,y,z,r\n");
+        for i in 0..p.len() {
+            let c = p.position[i];
+            if c.x >= x0 && c.x <= len {
+                let _ = writeln!(csv, "{},{},{},{}", c.x, c.y, c.z, p.radius[i]);
+                let _ = writeln!(csv, "{},{},{},{}", 2.0 * len - c.x, c.y, c.z, p.radius[i]);
+            }
+        }
+        let dir = out.join(STRUCTURES_DIR);
+        std::fs::create_dir_all(&dir).map_err(|e| crate::output::io_err(&dir, e))?;
+        let csv_name = format!("structure_{name}.csv");
+        crate::output::write_atomic(&dir.join(&csv_name), csv.as_bytes())?;
+        let f = self.fluid;
+        let text = format!(
+            "# The sand-production sample at snapshot {name} (t = {t} s), mirrored about the\n\
+             # outlet plane and periodic: its absolute permeability (docs/sand_production.md).\n\
+             kind = \"permeability\"\n\n\
+             [fluid]\ndensity = {rho}\ndynamic_viscosity = {mu}\n\n\
+             [lattice]\ndx = {dx}\ntau = {tau}\ncollision = \"trt\"\n\n\
+             [structure]\ntype = \"spheres\"\nfile = \"{csv_name}\"\n\
+             box_min = [{x0}, 0.0, 0.0]\nbox_max = [{x1}, {y1}, {z1}]\n\n\
+             [run]\ntolerance = {tol}\ncheck_interval = 100\nmax_steps = 200000\n",
+            t = self.time,
+            rho = f.density,
+            mu = f.dynamic_viscosity,
+            tau = STRUCTURE_TAU,
+            tol = self.tolerance,
+            x1 = x0 + 2.0 * half * dx,
+            y1 = ny * dx,
+            z1 = nz * dx,
+        );
+        let path = dir.join(format!("structure_{name}.toml"));
+        crate::output::write_atomic(&path, text.as_bytes())?;
+        Ok(path)
+    }
+}
+
+/// The absolute permeability (m²) of the structure case at `path`, solved here as
+/// `lbdem run` would (the same steps and k), with its voxel porosity, the steps and
+/// whether it converged.
+pub fn solve_structure(
+    path: &std::path::Path,
+    pool: Option<&std::sync::Arc<rayon::ThreadPool>>,
+) -> Result<(f64, f64, u64, bool), RunError> {
+    let case = crate::Case::load(path)
+        .map_err(|e| RunError::State(format!("the sample's structure {}: {e}", path.display())))?;
+    let stop = std::sync::atomic::AtomicBool::new(false);
+    let progress = crate::driver::Progress::hidden();
+    let mut model = case.kind.build(&Build {
+        pool,
+        stop: &stop,
+        progress: &progress,
+        restoring: false,
+    })?;
+    let (k, steps, converged) = crate::driver::converge(model.as_mut(), &stop)?;
+    let units = *model.units().expect("a lattice");
+    let porosity = model.engine().solver().map_or(f64::NAN, |s| {
+        let g = s.geometry();
+        (0..g.len()).filter(|&i| g.is_fluid(i)).count() as f64 / g.len() as f64
+    });
+    Ok((units.area_to_si(k), porosity, steps, converged))
+}
+
 /// Walls of the prepared box (the packing's numbering).
 const UPSTREAM: usize = 0;
 const OUTLET: usize = 1;
@@ -1329,88 +1426,25 @@ impl SandModel {
         every * check
     }
 
-    /// The sample's structure at this moment as a `permeability` case (docs/
-    /// sand_production.md, "The sample's permeability"): the grains of the sample region
-    /// `[x₀, L]` (x₀ the upstream face on the lattice) and their mirror images about
-    /// the outlet plane, in the periodic box `[x₀, 2L − x₀] × [0, W_y] × [0, W_z]` (the
-    /// lateral walls' positions). Writes `structures/structure_<name>.csv` and
-    /// `.toml` in `out`; returns the case file's path.
-    fn write_structure(
-        &self,
-        out: &std::path::Path,
-        name: &str,
-    ) -> Result<std::path::PathBuf, RunError> {
-        use std::fmt::Write as _;
-        let dx = self.setup.units.dx;
-        let len = self.length;
-        let half = (((len - self.upstream_x()) / dx).round() as i64).max(2) as f64;
-        let x0 = len - half * dx;
+    /// The sample's structure at this moment (docs/sand_production.md, "The sample's
+    /// permeability"): the upstream face and the lateral walls' positions.
+    fn structure(&self) -> SampleStructure<'_> {
         let wl = &self.sys.dem.walls;
         let [ly, lz] = self.walls.lateral;
-        let ny = ((wl[ly].point.y / dx).round() as i64).max(4) as f64;
-        let nz = ((wl[lz].point.z / dx).round() as i64).max(4) as f64;
-        let p = &self.sys.dem.particles;
-        let mut csv = String::from("x,y,z,r\n");
-        for i in 0..p.len() {
-            let c = p.position[i];
-            if c.x >= x0 && c.x <= len {
-                let _ = writeln!(csv, "{},{},{},{}", c.x, c.y, c.z, p.radius[i]);
-                let _ = writeln!(csv, "{},{},{},{}", 2.0 * len - c.x, c.y, c.z, p.radius[i]);
-            }
+        SampleStructure {
+            particles: &self.sys.dem.particles,
+            outlet_x: self.length,
+            face_x: self.upstream_x(),
+            extent: [wl[ly].point.y, wl[lz].point.z],
+            dx: self.setup.units.dx,
+            fluid: &self.case.fluid,
+            tolerance: self
+                .case
+                .snapshots
+                .permeability_tolerance
+                .unwrap_or(DEFAULT_PERMEABILITY_TOLERANCE),
+            time: self.time(),
         }
-        let dir = out.join(STRUCTURES_DIR);
-        std::fs::create_dir_all(&dir).map_err(|e| crate::output::io_err(&dir, e))?;
-        let csv_name = format!("structure_{name}.csv");
-        crate::output::write_atomic(&dir.join(&csv_name), csv.as_bytes())?;
-        let tol = self
-            .case
-            .snapshots
-            .permeability_tolerance
-            .unwrap_or(DEFAULT_PERMEABILITY_TOLERANCE);
-        let f = &self.case.fluid;
-        let text = format!(
-            "# The sand-production sample at snapshot {name} (t = {t} s), mirrored about the\n\
-             # outlet plane and periodic: its absolute permeability (docs/sand_production.md).\n\
-             kind = \"permeability\"\n\n\
-             [fluid]\ndensity = {rho}\ndynamic_viscosity = {mu}\n\n\
-             [lattice]\ndx = {dx}\ntau = {tau}\ncollision = \"trt\"\n\n\
-             [structure]\ntype = \"spheres\"\nfile = \"{csv_name}\"\n\
-             box_min = [{x0}, 0.0, 0.0]\nbox_max = [{x1}, {y1}, {z1}]\n\n\
-             [run]\ntolerance = {tol}\ncheck_interval = 100\nmax_steps = 200000\n",
-            t = self.time(),
-            rho = f.density,
-            mu = f.dynamic_viscosity,
-            tau = STRUCTURE_TAU,
-            x1 = x0 + 2.0 * half * dx,
-            y1 = ny * dx,
-            z1 = nz * dx,
-        );
-        let path = dir.join(format!("structure_{name}.toml"));
-        crate::output::write_atomic(&path, text.as_bytes())?;
-        Ok(path)
-    }
-
-    /// The absolute permeability (m²) of the structure case at `path`, solved here as
-    /// `lbdem run` would, and its voxel porosity.
-    fn solve_structure(&self, path: &std::path::Path) -> Result<(f64, f64, u64, bool), RunError> {
-        let case = crate::Case::load(path).map_err(|e| {
-            RunError::State(format!("the sample's structure {}: {e}", path.display()))
-        })?;
-        let stop = std::sync::atomic::AtomicBool::new(false);
-        let progress = crate::driver::Progress::hidden();
-        let mut model = case.kind.build(&Build {
-            pool: self.pool.as_ref(),
-            stop: &stop,
-            progress: &progress,
-            restoring: false,
-        })?;
-        let (k, steps, converged) = crate::driver::converge(model.as_mut(), &stop)?;
-        let units = *model.units().expect("a lattice");
-        let porosity = model.engine().solver().map_or(f64::NAN, |s| {
-            let g = s.geometry();
-            (0..g.len()).filter(|&i| g.is_fluid(i)).count() as f64 / g.len() as f64
-        });
-        Ok((units.area_to_si(k), porosity, steps, converged))
     }
 
     /// Takes a snapshot when one is due: every `snapshots.interval`, and at the end.
@@ -1422,10 +1456,9 @@ impl SandModel {
         }
         let index = self.recorder.state.count;
         let t = self.time();
-        let Some(taken) = self.recorder.take(results, steps, t, &self.sys.dem)? else {
+        let Some(name) = self.recorder.take(results, steps, t, &self.sys.dem)? else {
             return Ok(());
         };
-        let name = taken.name;
         let snaps = &self.case.snapshots;
         let fluid_every = snaps.fluid_every.unwrap_or(DEFAULT_FLUID_EVERY);
         if index % fluid_every == 0 || last {
@@ -1456,8 +1489,8 @@ impl SandModel {
             .unwrap_or(DEFAULT_PERMEABILITY_EVERY);
         if every > 0 && (index % every == 0 || last) {
             let clock = std::time::Instant::now();
-            let path = self.write_structure(results.dir(), &name)?;
-            let (k, porosity, steps, converged) = self.solve_structure(&path)?;
+            let path = self.structure().write(results.dir(), &name)?;
+            let (k, porosity, steps, converged) = solve_structure(&path, self.pool.as_ref())?;
             self.structure_seconds += clock.elapsed().as_secs_f64();
             let tr = &mut self.track;
             tr.structure_k0.get_or_insert(k);

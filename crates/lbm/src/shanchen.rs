@@ -47,8 +47,6 @@ pub struct TwoComponent {
     pool: Option<Arc<rayon::ThreadPool>>,
     /// `near[i * Q + q]`: the neighbour of node i along c_q (periodic).
     near: Vec<u32>,
-    /// The forces of the last collision, per node and component.
-    forces: Vec<[[Real; 3]; 2]>,
 }
 
 /// The equilibrium of density `rho` and velocity `u` in direction `q`.
@@ -95,7 +93,6 @@ impl TwoComponent {
         let mut this = Self {
             dims,
             near,
-            forces: vec![[[0.0; 3]; 2]; n],
             next: f.clone(),
             f,
             rho: [vec![0.0; n], vec![0.0; n]],
@@ -115,10 +112,7 @@ impl TwoComponent {
     }
 
     fn install<R: Send>(&self, op: impl FnOnce() -> R + Send) -> R {
-        match &self.pool {
-            Some(p) => p.install(op),
-            None => op(),
-        }
+        install_on(self.pool.as_ref(), op)
     }
 
     /// Lattice size.
@@ -173,7 +167,7 @@ impl TwoComponent {
         let (f, solid) = (&self.f, &self.solid);
         let rho = &mut self.rho;
         let pool = self.pool.clone();
-        let mut run = || {
+        let run = || {
             for s in 0..2 {
                 rho[s].par_iter_mut().enumerate().for_each(|(i, r)| {
                     *r = if solid[i] {
@@ -184,10 +178,7 @@ impl TwoComponent {
                 });
             }
         };
-        match pool {
-            Some(p) => p.install(run),
-            None => run(),
-        }
+        install_on(pool.as_ref(), run);
     }
 
     /// The force on each component at fluid node `i` (Eqs. 19–20 and the external
@@ -239,14 +230,7 @@ impl TwoComponent {
 
     /// `Σ_q f_σ c_q` of component `s` at node `i`.
     pub fn momentum(&self, s: usize, i: usize) -> [Real; 3] {
-        let node = &self.f[s][i * Q..(i + 1) * Q];
-        let mut j = [0.0; 3];
-        for (q, v) in node.iter().enumerate() {
-            for d in 0..3 {
-                j[d] += v * C[q][d] as Real;
-            }
-        }
-        j
+        momentum_of(&self.f[s][i * Q..(i + 1) * Q])
     }
 
     /// The pressure at node `i`: `c_s² (ρ₀ + ρ₁) + c_s² G ρ₀ ρ₁`.
@@ -276,7 +260,7 @@ impl TwoComponent {
         {
             let (f, rho, solid) = (&self.f, &self.rho, &self.solid);
             let [n0, n1] = &mut self.next;
-            let mut run = || {
+            let run = || {
                 n0.par_chunks_mut(Q)
                     .zip(n1.par_chunks_mut(Q))
                     .enumerate()
@@ -314,17 +298,13 @@ impl TwoComponent {
                         }
                     });
             };
-            match &self.pool {
-                Some(pool) => pool.install(run),
-                None => run(),
-            }
+            install_on(self.pool.as_ref(), run);
         }
-        self.forces = forces;
         // Pull streaming from `next` into `f`, bounce-back from solid neighbours.
         {
             let (post, solid, near) = (&self.next, &self.solid, &self.near);
             let [f0, f1] = &mut self.f;
-            let mut run = || {
+            let run = || {
                 f0.par_chunks_mut(Q)
                     .zip(f1.par_chunks_mut(Q))
                     .enumerate()
@@ -345,16 +325,22 @@ impl TwoComponent {
                         }
                     });
             };
-            match &self.pool {
-                Some(pool) => pool.install(run),
-                None => run(),
-            }
+            install_on(self.pool.as_ref(), run);
         }
         self.densities();
         self.steps += 1;
     }
 }
 
+/// Runs `op` on `pool`, or on rayon's global pool.
+fn install_on<R: Send>(pool: Option<&Arc<rayon::ThreadPool>>, op: impl FnOnce() -> R + Send) -> R {
+    match pool {
+        Some(p) => p.install(op),
+        None => op(),
+    }
+}
+
+/// `Σ_q f_q c_q` of one node's populations.
 fn momentum_of(node: &[Real]) -> [Real; 3] {
     let mut j = [0.0; 3];
     for (q, v) in node.iter().enumerate() {

@@ -29,10 +29,10 @@ fn params(tau: [f64; 2], g_solid: [f64; 2], acceleration: f64) -> TwoComponentPa
     }
 }
 
-fn pool() -> std::sync::Arc<rayon::ThreadPool> {
+fn pool(threads: usize) -> std::sync::Arc<rayon::ThreadPool> {
     std::sync::Arc::new(
         rayon::ThreadPoolBuilder::new()
-            .num_threads(2)
+            .num_threads(threads)
             .build()
             .unwrap(),
     )
@@ -76,7 +76,7 @@ fn laplace_law_holds_for_four_drops_and_mass_is_conserved() {
             params([1.0, 1.0], [0.0; 2], 0.0),
             |i| profile(distance(i)),
         )
-        .with_pool(pool());
+        .with_pool(pool(2));
         let m0 = sim.mass();
         let steps = 4000;
         for _ in 0..steps {
@@ -184,7 +184,7 @@ fn contact_angle(g_solid: [f64; 2], r0: f64, steps: u64) -> f64 {
             profile((x * x + y * y).sqrt() - r0)
         },
     )
-    .with_pool(pool());
+    .with_pool(pool(2));
     for _ in 0..steps {
         sim.step();
     }
@@ -268,7 +268,7 @@ fn layered(tau: [f64; 2], s_w: f64, ny: usize, steps: u64) -> ((f64, f64), (f64,
             profile(b - (y - yc).abs())
         },
     )
-    .with_pool(pool());
+    .with_pool(pool(2));
     for _ in 0..steps {
         sim.step();
     }
@@ -362,12 +362,6 @@ fn one_and_two_threads_agree_bit_for_bit() {
         .map(|i| (i / dims[0]) % dims[1] == 0 || (i * 7919) % 23 == 0)
         .collect();
     let run = |threads: usize| {
-        let pool = std::sync::Arc::new(
-            rayon::ThreadPoolBuilder::new()
-                .num_threads(threads)
-                .build()
-                .unwrap(),
-        );
         let mut sim = TwoComponent::new(
             dims,
             solid.clone(),
@@ -377,7 +371,7 @@ fn one_and_two_threads_agree_bit_for_bit() {
                 profile(d)
             },
         )
-        .with_pool(pool);
+        .with_pool(pool(threads));
         let m0 = sim.mass();
         for _ in 0..200 {
             sim.step();

@@ -1,7 +1,7 @@
 //! The input: contacts between particles, and the analysis options.
 
 /// One contact of a snapshot.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Contact {
     /// Id of the first particle.
     pub i: u64,
