@@ -10,12 +10,13 @@
 //! `bandwidth / 304 bytes per node update`.
 //!
 //! Then the Shan–Chen two-component step (`lbm::shanchen`) on 128³ with 2 threads:
-//! its node updates per second, the bytes its two passes move per node update, its
+//! its node updates per second, the bytes its sweep moves per node update, its
 //! own roofline fraction against the same bandwidth, and its ratio to the
 //! single-phase BGK step measured alongside (goal ≤ 2.5×).
 //!
 //! Environment: `LBDEM_BENCH_SIZES=128,256` (default), `LBDEM_BENCH_REPS=5`,
-//! `LBDEM_BENCH_TWO=128` (the two-component lattice's edge; 0 skips it).
+//! `LBDEM_BENCH_TWO=128` (the two-component lattice's edge; 0 skips it). An empty
+//! `LBDEM_BENCH_SIZES=` runs the two-component comparison alone.
 
 use std::sync::Arc;
 use std::time::Instant;
@@ -25,12 +26,12 @@ use testkit::{Bandwidth, median};
 use lbm::shanchen::{TwoComponent, TwoComponentParams};
 use lbm::{Collision, Geometry, Params, Solver};
 
-/// Bytes a two-component node update moves in the reference sweep's two passes:
-/// collision (read both components' 19 populations, write 19 each to the second
-/// array, the neighbour table's 19 indices, the node's two densities), streaming with
-/// the densities (gather 2 × 19, write 2 × 19, the table again, write the two
-/// densities), without write-allocate traffic.
-const TWO_BYTES_PER_NODE: f64 = (4.0 * 2.0 * 19.0 + 4.0) * 8.0 + 2.0 * 19.0 * 4.0 + 1.0;
+/// Bytes a two-component node update moves from memory in its one sweep: both
+/// components' 19 populations read and written in place (AA pattern, no write-allocate
+/// traffic), the node's two current densities read and its two next ones written. The
+/// neighbours' densities and the re-read of the populations by the density sum behind
+/// the sweep come from cache (a few planes back), and are not counted.
+const TWO_BYTES_PER_NODE: f64 = (2.0 * 2.0 * 19.0 + 4.0) * 8.0;
 
 /// Two-component MLUPS and the single-phase BGK MLUPS on the same lattice, sampled
 /// alternately, with the bandwidth.
@@ -59,10 +60,10 @@ fn measure_two(n: usize, pool: Arc<rayon::ThreadPool>, stream: &mut Bandwidth, r
     let (mut a, mut b, mut w) = (Vec::new(), Vec::new(), Vec::new());
     for _ in 0..reps {
         let t0 = Instant::now();
-        for _ in 0..2 {
+        for _ in 0..4 {
             two.step();
         }
-        a.push(cells as f64 * 2.0 / t0.elapsed().as_secs_f64() / 1e6);
+        a.push(cells as f64 * 4.0 / t0.elapsed().as_secs_f64() / 1e6);
         let t0 = Instant::now();
         one.run(10);
         b.push(cells as f64 * 10.0 / t0.elapsed().as_secs_f64() / 1e6);
@@ -155,10 +156,10 @@ fn main() {
         .unwrap_or(128);
     if two > 0 {
         let pool = Arc::new(rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap());
-        let (m2, m1, bw) = measure_two(two, pool, &mut stream, reps.min(3));
+        let (m2, m1, bw) = measure_two(two, pool, &mut stream, reps);
         let limit = bw * 1e9 / TWO_BYTES_PER_NODE / 1e6;
         println!(
-            "two-component (Shan–Chen, reference sweep) {two}³, 2 threads: {m2:.2} MLUPS, {TWO_BYTES_PER_NODE:.0} B per node update, bw {bw:.1} GB/s → limit {limit:.1} MLUPS, fraction {:.1}%",
+            "two-component (Shan–Chen, AA sweep) {two}³, 2 threads: {m2:.2} MLUPS, {TWO_BYTES_PER_NODE:.0} B per node update, bw {bw:.1} GB/s → limit {limit:.1} MLUPS, fraction {:.1}%",
             100.0 * m2 / limit
         );
         println!(

@@ -24,9 +24,9 @@ use crate::output::{Column, OutputDir, ResultsFile};
 use crate::units::Units;
 
 /// Extra bytes per cell of the two-component lattice beyond the single-phase one's:
-/// two components' populations twice (608 B), the neighbour table (76 B) and the
-/// densities (16 B), less the single-phase 161 B.
-const EXTRA_BYTES_PER_CELL: usize = 2 * 2 * 19 * 8 + 19 * 4 + 16 + 1 - crate::case::BYTES_PER_CELL;
+/// two components' populations in place (304 B), the current and next densities
+/// (32 B) and the solid flag, less the single-phase bytes per cell.
+const EXTRA_BYTES_PER_CELL: usize = 2 * 19 * 8 + 4 * 8 + 1 - crate::case::BYTES_PER_CELL;
 
 /// The two-component state per cell: both components' populations.
 const STATE_BYTES_PER_CELL: usize = 2 * 19 * 8;

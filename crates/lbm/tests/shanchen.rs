@@ -42,11 +42,16 @@ fn pool(threads: usize) -> std::sync::Arc<rayon::ThreadPool> {
 /// The phase field of component 0: 0 where it is dissolved, 1 where it is the majority
 /// (the order parameter (ρ₀ − ρ₁)/(ρ₀ + ρ₁) scaled between its bulk values).
 fn phase(sim: &TwoComponent, i: usize) -> f64 {
+    phase_of(sim, i, (HI, LO))
+}
+
+/// [`phase`] for the bulk densities `(hi, lo)`.
+fn phase_of(sim: &TwoComponent, i: usize, (hi, lo): (f64, f64)) -> f64 {
     let (a, b) = (sim.density(0)[i], sim.density(1)[i]);
     if a + b == 0.0 {
         return 0.0;
     }
-    let bulk = (HI - LO) / (HI + LO);
+    let bulk = (hi - lo) / (hi + lo);
     (((a - b) / (a + b) / bulk + 1.0) / 2.0).clamp(0.0, 1.0)
 }
 
@@ -255,11 +260,12 @@ fn contact_angles_follow_huang_and_opposite_adhesions_are_supplementary() {
 /// k_rn = s³ + (3/2) M s (1 − s²), s = b/a = 1 − S_w, M = μ₁/μ₀ (e.g. Yiotis et al.
 /// 2007, Eqs. 12–13).
 fn layered(tau: [f64; 2], s_w: f64, ny: usize, steps: u64) -> ((f64, f64), (f64, f64)) {
-    layered_with(Forcing::VelocityShift, tau, s_w, ny, steps)
+    layered_with((Forcing::VelocityShift, G, (HI, LO)), tau, s_w, ny, steps)
 }
 
+/// Layered flow with the forcing, coupling and bulk densities `model`.
 fn layered_with(
-    forcing: Forcing,
+    (forcing, g, (hi, lo)): (Forcing, f64, (f64, f64)),
     tau: [f64; 2],
     s_w: f64,
     ny: usize,
@@ -275,11 +281,13 @@ fn layered_with(
         slit(nx, ny),
         TwoComponentParams {
             forcing,
+            g,
             ..params(tau, [0.0; 2], accel)
         },
         |i| {
             let y = (i / nx) as f64 + 0.5;
-            profile(b - (y - yc).abs())
+            let phi = 0.5 * (1.0 - ((b - (y - yc).abs()) / 2.0).tanh());
+            [lo + (hi - lo) * phi, hi - (hi - lo) * phi]
         },
     )
     .with_pool(pool(2));
@@ -293,17 +301,17 @@ fn layered_with(
     for y in 1..ny - 1 {
         let i = sim.index(0, y, 0);
         let (rho, u) = sim.velocity(i);
-        let s = usize::from(phase(&sim, i) < 0.5);
+        let s = usize::from(phase_of(&sim, i, (hi, lo)) < 0.5);
         q[s] += u[0];
         force += rho * accel;
     }
     let force = force / h; // the mean force density
-    let rho_phase = HI + LO;
+    let rho_phase = hi + lo;
     let k = |s: usize| q[s] * 12.0 * nu[s] * rho_phase / (force * h * h * h);
     // The saturation reached (the phase field summed across the slit), not the one
     // the layers started from.
     let s_w: f64 = (1..ny - 1)
-        .map(|y| phase(&sim, sim.index(0, y, 0)))
+        .map(|y| phase_of(&sim, sim.index(0, y, 0), (hi, lo)))
         .sum::<f64>()
         / h;
     eprintln!("  S_w reached {s_w:.4}");
@@ -407,6 +415,73 @@ fn one_and_two_threads_agree_bit_for_bit() {
     assert!(run(1) == run(2), "1 and 2 threads differ");
 }
 
+/// A state exported after an odd number of steps (the AA pattern's swapped layout) and
+/// imported into a fresh lattice continues bit for bit as the original.
+#[test]
+fn an_exported_state_continues_bit_for_bit() {
+    let dims = [16, 10, 4];
+    let n = dims[0] * dims[1] * dims[2];
+    let solid: Vec<bool> = (0..n).map(|i| (i / dims[0]) % dims[1] == 0).collect();
+    let p = params([1.0, 1.0], [-0.1, 0.1], 1e-5);
+    let start = |i: usize| profile(((i % 16) as f64 - 8.0).abs() - 4.0);
+    let mut a = TwoComponent::new(dims, solid.clone(), p, start);
+    for _ in 0..7 {
+        a.step();
+    }
+    let state = a.export_state();
+    let mut b = TwoComponent::new(dims, solid, p, |_| [1.0, 1.0]);
+    b.import_state(&state).unwrap();
+    assert_eq!(b.steps(), 7);
+    assert!(a.density(0) == b.density(0) && a.density(1) == b.density(1));
+    for _ in 0..10 {
+        a.step();
+        b.step();
+    }
+    assert!(a.export_state() == b.export_state(), "the restored lattice diverged");
+}
+
+/// The vector path gives the scalar path's state bit for bit: every instruction set
+/// the processor has (bundles of 2, 4, 8) against the baseline, on a lattice with walls,
+/// scattered solid nodes and runs of every length, both forcings.
+#[test]
+fn every_instruction_set_gives_the_same_state() {
+    use lbm::Isa;
+    let dims = [29, 12, 5];
+    let n = dims[0] * dims[1] * dims[2];
+    let solid: Vec<bool> = (0..n)
+        .map(|i| (i / dims[0]) % dims[1] == 0 || (i * 7919) % 31 == 0)
+        .collect();
+    for forcing in [Forcing::VelocityShift, Forcing::Explicit] {
+        let run = |isa: Isa| {
+            let mut sim = TwoComponent::new(
+                dims,
+                solid.clone(),
+                TwoComponentParams {
+                    forcing,
+                    ..params([1.0, 1.3], [-0.2, 0.2], 1e-5)
+                },
+                |i| profile(((i % 29) as f64 - 14.0).abs() - 6.0),
+            )
+            .with_isa(isa);
+            for _ in 0..41 {
+                sim.step();
+            }
+            let state = sim.export_state();
+            [state.populations[0].clone(), state.populations[1].clone()]
+                .concat()
+                .iter()
+                .map(|v| v.to_bits())
+                .collect::<Vec<u64>>()
+        };
+        let reference = run(Isa::Baseline);
+        for isa in [Isa::Avx2, Isa::Avx512] {
+            if isa.is_supported() {
+                assert!(run(isa) == reference, "{forcing:?}: {isa:?} differs from the baseline");
+            }
+        }
+    }
+}
+
 /// The coexisting bulk densities `(majority, dissolved)` of a flat interface: two
 /// slabs of a 64 × 1 × 1 lattice started from `start` (majority, minority), relaxed
 /// for `steps`, read at the slabs' centres.
@@ -488,21 +563,38 @@ fn surface_tension_against_tau_and_g() {
 }
 
 /// The explicit (Guo-type) forcing against the velocity shift (docs/validation.md,
-/// "Explicit forcing"): the coexisting densities at τ = 0.8, 1, 1.6, and layered flow
-/// at M = 2.2. An experiment, printed, not asserted: `--ignored --nocapture`.
+/// "Explicit forcing"): the coexisting densities at τ = 0.8, 1, 1.6 (G = 0.9 for the
+/// velocity shift; G = 0.9, 1.5 and 1.8 for the explicit forcing, whose critical G is
+/// higher), then layered flow at M = 1 and 2.2 from the coexisting densities at τ = 1.
+/// An experiment, printed, not asserted: `--ignored --nocapture`.
 #[test]
 #[ignore]
 fn explicit_forcing_experiment() {
-    for forcing in [Forcing::VelocityShift, Forcing::Explicit] {
+    for (forcing, g) in [
+        (Forcing::VelocityShift, G),
+        (Forcing::Explicit, 0.9),
+        (Forcing::Explicit, 1.5),
+        (Forcing::Explicit, 1.8),
+    ] {
+        let mut at_one = (HI, LO);
         for tau in [0.8, 1.0, 1.6] {
-            let (hi, lo) = coexistence_with(forcing, tau, G, (HI, LO), 20_000);
-            eprintln!("{forcing:?}, τ = {tau}: coexisting ρ {hi:.4} / {lo:.4}");
+            let (hi, lo) = coexistence_with(forcing, tau, g, (HI, LO), 20_000);
+            eprintln!("{forcing:?}, G = {g}, τ = {tau}: coexisting ρ {hi:.4} / {lo:.4}");
+            if tau == 1.0 {
+                at_one = (hi, lo);
+            }
         }
-        for s_w in [0.3, 0.5, 0.7] {
-            let ((kw, kn), (ew, en)) = layered_with(forcing, [1.0, 1.6], s_w, 42, 30_000);
-            eprintln!(
-                "{forcing:?}, M = 2.2, S_w = {s_w}: k_rw = {kw:.4} ({ew:.4}), k_rn = {kn:.4} ({en:.4})"
-            );
+        if at_one.0 < 4.0 * at_one.1 {
+            continue; // barely separated: layered flow means nothing
+        }
+        for tau in [[1.0, 1.0], [1.0, 1.6]] {
+            for s_w in [0.3, 0.5, 0.7] {
+                let ((kw, kn), (ew, en)) = layered_with((forcing, g, at_one), tau, s_w, 42, 30_000);
+                eprintln!(
+                    "{forcing:?}, G = {g}, τ = {tau:?}, S_w = {s_w}: k_rw = {kw:.4} ({ew:.4}), k_rn = {kn:.4} ({en:.4}), sum {:.4}",
+                    kw + kn
+                );
+            }
         }
     }
 }

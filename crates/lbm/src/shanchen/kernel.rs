@@ -1,0 +1,693 @@
+//! The two-component sweep: both components' populations in place by the AA pattern
+//! (as the single-phase engine, `crate::streaming`), structure of arrays, bulk nodes
+//! in vector bundles, and the densities of the next step summed behind the sweep.
+//!
+//! **Layout.** Each component's populations are one [`PopulationField`]
+//! (`f[a * stride + node]`). After an even number of sweeps each node holds its own
+//! `f_a` in slot `a` (natural); after an odd number `f_a` of node x sits in slot `ā` of
+//! node `x − e_a` (swapped). A sweep over the natural layout reads a node's own slots and
+//! writes `f*_a` into its slot `ā`; over the swapped layout it reads from slot `ā` of
+//! `x − e_a` and writes `f*_a` into slot `a` of `x + e_a`. Each node reads and writes the
+//! same 19 slots per component, and no two nodes share one, so the nodes of a sweep may
+//! run in any order or concurrently.
+//!
+//! **Walls.** Halfway bounce-back: on the natural sweep `f*_a` of a link into a solid
+//! node goes into that solid node's slot `a` (where the swapped sweep reads `f_ā`), on
+//! the swapped sweep into the node's own slot `ā`.
+//!
+//! **Densities.** The force at x needs the densities of its 18 neighbours, so they
+//! cannot be summed in the node's own collision. They are summed for the next step
+//! *behind* the sweep instead: once planes `z − 1 ..= z + 1` have collided, every
+//! population of plane z for the next step is in place, and plane z's densities are
+//! summed while those planes are still in cache. Each thread sweeps a slab of planes;
+//! the densities of its first and last planes, which need the neighbouring slabs, are
+//! summed after all slabs have swept. The densities are double-buffered: the sweep
+//! reads the current ones while the next ones are written.
+//!
+//! Every node's arithmetic is the same whichever thread or bundle runs it (bundles are
+//! fixed by the geometry, and no fused multiply-add is used), so the result does not
+//! depend on the thread count.
+
+use crate::Real;
+use crate::field::PopulationField;
+use crate::lanes::Lanes;
+use crate::lattice::{C, OPP, Q, W};
+use crate::streaming::Isa;
+
+use super::{Forcing, TwoComponentParams};
+
+/// A fluid node that is not in a bulk run: next to a solid node or on the periodic
+/// seam of x.
+#[derive(Clone, Debug)]
+pub(super) struct Special {
+    pub idx: u32,
+    /// Bit `a` set when `x + e_a` is solid.
+    pub solid_links: u32,
+    /// `Σ_a w_a s(x + e_a) e_a`: the adhesion's sum (Eq. 20), fixed by the geometry.
+    pub wall: [Real; 3],
+}
+
+/// Which nodes of each row run in vector bundles, and which one by one.
+#[derive(Clone, Debug)]
+pub(super) struct Plan {
+    pub dims: [usize; 3],
+    pub stride: usize,
+    row_runs: Vec<u32>,
+    runs: Vec<(u32, u32)>,
+    row_specials: Vec<u32>,
+    specials: Vec<Special>,
+}
+
+/// `i + c` on a periodic axis of length `len`, for `c ∈ {−1, 0, 1}`.
+#[inline(always)]
+fn wrap(i: usize, c: i32, len: usize) -> usize {
+    match c {
+        0 => i,
+        1 => {
+            if i + 1 == len {
+                0
+            } else {
+                i + 1
+            }
+        }
+        _ => {
+            if i == 0 {
+                len - 1
+            } else {
+                i - 1
+            }
+        }
+    }
+}
+
+impl Plan {
+    pub(super) fn new(dims: [usize; 3], solid: &[bool], stride: usize) -> Self {
+        let [nx, ny, nz] = dims;
+        let mut plan = Plan {
+            dims,
+            stride,
+            row_runs: vec![0],
+            runs: Vec::new(),
+            row_specials: vec![0],
+            specials: Vec::new(),
+        };
+        for z in 0..nz {
+            for y in 0..ny {
+                let mut start: Option<usize> = None;
+                for x in 0..nx {
+                    let idx = x + nx * (y + ny * z);
+                    let mut bulk = false;
+                    if !solid[idx] {
+                        let mut solid_links = 0u32;
+                        let mut wall = [0.0; 3];
+                        for a in 1..Q {
+                            let j = neighbour(dims, x, y, z, a);
+                            if solid[j] {
+                                solid_links |= 1 << a;
+                                for d in 0..3 {
+                                    wall[d] += W[a] * C[a][d] as Real;
+                                }
+                            }
+                        }
+                        if solid_links == 0 && x >= 1 && x + 1 < nx {
+                            bulk = true;
+                        } else {
+                            plan.specials.push(Special {
+                                idx: idx as u32,
+                                solid_links,
+                                wall,
+                            });
+                        }
+                    }
+                    match (bulk, start) {
+                        (true, None) => start = Some(x),
+                        (false, Some(s)) => {
+                            plan.runs.push((s as u32, x as u32));
+                            start = None;
+                        }
+                        _ => {}
+                    }
+                }
+                if let Some(s) = start {
+                    plan.runs.push((s as u32, nx as u32));
+                }
+                plan.row_runs.push(plan.runs.len() as u32);
+                plan.row_specials.push(plan.specials.len() as u32);
+            }
+        }
+        plan
+    }
+
+    fn runs_of(&self, row: usize) -> &[(u32, u32)] {
+        &self.runs[self.row_runs[row] as usize..self.row_runs[row + 1] as usize]
+    }
+
+    fn specials_of(&self, row: usize) -> &[Special] {
+        &self.specials[self.row_specials[row] as usize..self.row_specials[row + 1] as usize]
+    }
+}
+
+/// Linear index of the periodic neighbour `x + e_a`.
+#[inline(always)]
+pub(super) fn neighbour(dims: [usize; 3], x: usize, y: usize, z: usize, a: usize) -> usize {
+    let [nx, ny, nz] = dims;
+    wrap(x, C[a][0], nx) + nx * (wrap(y, C[a][1], ny) + ny * wrap(z, C[a][2], nz))
+}
+
+/// The constants of the collision.
+#[derive(Clone, Copy)]
+pub(super) struct Consts {
+    tau: [Real; 2],
+    omega: [Real; 2],
+    inv_tau: [Real; 2],
+    g: Real,
+    g_solid: [Real; 2],
+    acceleration: [[Real; 3]; 2],
+    explicit: bool,
+}
+
+impl Consts {
+    pub(super) fn new(p: &TwoComponentParams) -> Self {
+        Self {
+            tau: p.tau,
+            omega: p.tau.map(|t| 1.0 / t),
+            inv_tau: p.tau.map(|t| 1.0 / t),
+            g: p.g,
+            g_solid: p.g_solid,
+            acceleration: p.acceleration,
+            explicit: p.forcing == Forcing::Explicit,
+        }
+    }
+}
+
+/// Pointers into the lattice shared by the threads of one sweep.
+#[derive(Clone, Copy)]
+pub(super) struct Shared {
+    pub f: [*mut Real; 2],
+    /// The current densities (read by the collisions).
+    pub rho: [*const Real; 2],
+    /// The next step's densities (written behind the sweep).
+    pub next: [*mut Real; 2],
+}
+// SAFETY: the sweeps touch disjoint locations from different nodes (module
+// documentation), and the current densities are only read while the sweep runs.
+unsafe impl Send for Shared {}
+unsafe impl Sync for Shared {}
+
+/// One sweep: the lattice, its plan, the constants and the layout it starts from.
+pub(super) struct Sweep<'a> {
+    pub plan: &'a Plan,
+    pub k: Consts,
+    pub p: Shared,
+    /// `true` when the layout swept is the swapped one.
+    pub swapped: bool,
+}
+
+/// Per-lane `num / den` where `den > 0`, else 0.
+#[inline(always)]
+fn ratio<const N: usize>(num: Lanes<N>, den: Lanes<N>) -> Lanes<N> {
+    let mut r = [0.0; N];
+    for l in 0..N {
+        r[l] = if den.0[l] > 0.0 { num.0[l] / den.0[l] } else { 0.0 };
+    }
+    Lanes(r)
+}
+
+/// Where a collision reads and writes both components' populations: `get(s, a)` is
+/// `f_a` of component s, `set(s, a, v)` stores `f*_a`. The collision reads both
+/// members of an opposite pair before it writes either.
+trait Pops2<const N: usize> {
+    fn get(&self, s: usize, a: usize) -> Lanes<N>;
+    fn set(&mut self, s: usize, a: usize, v: Lanes<N>);
+}
+
+/// The weight of pair k (`lattice::PAIRS` order: three axes, then six diagonals).
+#[inline(always)]
+fn pair_weight(k: usize) -> Real {
+    if k < 3 { 1.0 / 18.0 } else { 1.0 / 36.0 }
+}
+
+/// `c · v` for the positive member of each pair, in the order of `lattice::C`:
+/// (1,0,0) (0,1,0) (0,0,1) (1,1,0) (1,−1,0) (1,0,1) (1,0,−1) (0,1,1) (0,1,−1).
+#[inline(always)]
+fn pair_dots<const N: usize>(v: [Lanes<N>; 3]) -> [Lanes<N>; 9] {
+    let [x, y, z] = v;
+    [x, y, z, x + y, x - y, x + z, x - z, y + z, y - z]
+}
+
+/// `Σ_a w_a v(x + e_a) e_a` from the differences `D_k = v(x + e_k⁺) − v(x + e_k⁻)` of
+/// the nine pairs.
+#[inline(always)]
+fn pair_gradient<const N: usize>(d: [Lanes<N>; 9]) -> [Lanes<N>; 3] {
+    let (axis, diag) = (1.0 / 18.0, 1.0 / 36.0);
+    [
+        d[0] * axis + ((d[3] + d[4]) + (d[5] + d[6])) * diag,
+        d[1] * axis + ((d[3] - d[4]) + (d[7] + d[8])) * diag,
+        d[2] * axis + ((d[5] - d[6]) + (d[7] - d[8])) * diag,
+    ]
+}
+
+/// `Σ_a f_a c_a` from the pair differences `d_k = f_k⁺ − f_k⁻`.
+#[inline(always)]
+fn pair_momentum<const N: usize>(d: [Lanes<N>; 9]) -> [Lanes<N>; 3] {
+    [
+        (d[0] + d[3]) + (d[4] + d[5]) + d[6],
+        (d[1] + d[3]) - d[4] + (d[7] + d[8]),
+        (d[2] + d[5]) - d[6] + (d[7] - d[8]),
+    ]
+}
+
+/// Collides one bundle of nodes: `f` both components' populations, `rho` their
+/// densities, `other[σ]` = `Σ_a w_a ρ_σ(x + e_a) e_a`, `wall` the adhesion's sum.
+/// Pair by pair, `f*_a = f_a − ω (f_a − e⁺ − e⁻)`, `f*_ā = f_ā − ω (f_ā − e⁺ + e⁻)`, with
+/// `e⁺ = w ρ (1 − 1.5 u² + 4.5 (c·u)²)` and `e⁻ = 3 w ρ (c·u)`; the explicit forcing
+/// adds `(1 − ω/2)` times Guo's source, split the same way.
+#[inline(always)]
+fn collide<const N: usize>(
+    f: &mut impl Pops2<N>,
+    rho: [Lanes<N>; 2],
+    other: [[Lanes<N>; 3]; 2],
+    wall: [Lanes<N>; 3],
+    k: &Consts,
+) {
+    type L<const M: usize> = Lanes<M>;
+    let mut force = [[L::<N>::splat(0.0); 3]; 2];
+    for s in 0..2 {
+        for d in 0..3 {
+            force[s][d] = -rho[s] * (other[1 - s][d] * k.g + wall[d] * k.g_solid[s])
+                + rho[s] * k.acceleration[s][d];
+        }
+    }
+    let mut j = [[L::<N>::splat(0.0); 3]; 2];
+    for s in 0..2 {
+        let mut d = [L::<N>::splat(0.0); 9];
+        for (q, v) in d.iter_mut().enumerate() {
+            *v = f.get(s, 2 * q + 1) - f.get(s, 2 * q + 2);
+        }
+        j[s] = pair_momentum(d);
+    }
+    // The equilibrium velocity of each component, and (explicit forcing) its force.
+    let mut u = [[L::<N>::splat(0.0); 3]; 2];
+    if k.explicit {
+        let inv_total = ratio(L::<N>::splat(1.0), rho[0] + rho[1]);
+        for d in 0..3 {
+            u[0][d] = (j[0][d] + j[1][d] + (force[0][d] + force[1][d]) * 0.5) * inv_total;
+        }
+        u[1] = u[0];
+    } else {
+        // Velocity shift (Eqs. 15–16).
+        // One division each (0 where the divisor is not positive).
+        let inv_weight = ratio(L::<N>::splat(1.0), rho[0] * k.inv_tau[0] + rho[1] * k.inv_tau[1]);
+        let shift = [0, 1].map(|s| ratio(L::<N>::splat(k.tau[s]), rho[s]));
+        for d in 0..3 {
+            let common = (j[0][d] * k.inv_tau[0] + j[1][d] * k.inv_tau[1]) * inv_weight;
+            for s in 0..2 {
+                u[s][d] = common + force[s][d] * shift[s];
+            }
+        }
+    }
+    for s in 0..2 {
+        let us = u[s];
+        let omega = k.omega[s];
+        let base = L::<N>::splat(1.0) - (us[0] * us[0] + us[1] * us[1] + us[2] * us[2]) * 1.5;
+        let cu = pair_dots(us);
+        // Guo's source (explicit forcing): rest −3 w (u·F); per pair
+        // S⁺ = w (9 (c·u)(c·F) − 3 u·F), S⁻ = 3 w (c·F); scaled by 1 − ω/2.
+        let (keep, cf, uf) = if k.explicit {
+            let fs = force[s];
+            let uf = us[0] * fs[0] + us[1] * fs[1] + us[2] * fs[2];
+            (1.0 - 0.5 * omega, pair_dots(fs), uf)
+        } else {
+            (0.0, [L::<N>::splat(0.0); 9], L::<N>::splat(0.0))
+        };
+        let f0 = f.get(s, 0);
+        let mut r0 = f0 - (f0 - rho[s] * base * (1.0 / 3.0)) * omega;
+        if k.explicit {
+            r0 = r0 - uf * keep; // w₀ · 3 = 1
+        }
+        f.set(s, 0, r0);
+        for q in 0..9 {
+            let w = pair_weight(q);
+            let wr = rho[s] * w;
+            let plus = wr * (base + cu[q] * cu[q] * 4.5);
+            let minus = wr * cu[q] * 3.0;
+            let fp = f.get(s, 2 * q + 1);
+            let fm = f.get(s, 2 * q + 2);
+            let mut a = fp - (fp - plus - minus) * omega;
+            let mut b = fm - (fm - plus + minus) * omega;
+            if k.explicit {
+                let sp = (cu[q] * cf[q] * 9.0 - uf * 3.0) * (w * keep);
+                let sm = cf[q] * (3.0 * w * keep);
+                a = a + sp + sm;
+                b = b + sp - sm;
+            }
+            f.set(s, 2 * q + 1, a);
+            f.set(s, 2 * q + 2, b);
+        }
+    }
+}
+
+/// The offsets of a row (relative to a component's base, to be added to x): the load of
+/// `f_a` and the store of `f*_a` in layout `swapped`, and the density of `x + e_a`.
+#[inline(always)]
+fn row_offsets(
+    dims: [usize; 3],
+    stride: usize,
+    y: usize,
+    z: usize,
+    swapped: bool,
+) -> ([isize; Q], [isize; Q], [isize; Q]) {
+    let [nx, ny, nz] = dims;
+    let row0 = (y + ny * z) * nx;
+    let (mut load, mut store, mut dens) = ([0isize; Q], [0isize; Q], [0isize; Q]);
+    for a in 0..Q {
+        let row_to = (wrap(y, C[a][1], ny) + ny * wrap(z, C[a][2], nz)) * nx;
+        let row_from = (wrap(y, -C[a][1], ny) + ny * wrap(z, -C[a][2], nz)) * nx;
+        dens[a] = row_to as isize + C[a][0] as isize;
+        if swapped {
+            load[a] = (OPP[a] * stride + row_from) as isize - C[a][0] as isize;
+            store[a] = (a * stride + row_to) as isize + C[a][0] as isize;
+        } else {
+            load[a] = (a * stride + row0) as isize;
+            store[a] = (OPP[a] * stride + row0) as isize;
+        }
+    }
+    (load, store, dens)
+}
+
+/// `N` consecutive bulk nodes of a row, read and written in the lattice itself.
+struct RowBundle<'a> {
+    f: [*mut Real; 2],
+    load: &'a [isize; Q],
+    store: &'a [isize; Q],
+    x: isize,
+}
+
+impl<const N: usize> Pops2<N> for RowBundle<'_> {
+    #[inline(always)]
+    fn get(&self, s: usize, a: usize) -> Lanes<N> {
+        // SAFETY: `bulk`'s caller checked the nodes; each offset stays in its array.
+        unsafe { Lanes::load(self.f[s].offset(self.load[a] + self.x)) }
+    }
+    #[inline(always)]
+    fn set(&mut self, s: usize, a: usize, v: Lanes<N>) {
+        // SAFETY: as for `get`; a pair's stores go to its own load locations.
+        unsafe { v.store(self.f[s].offset(self.store[a] + self.x)) }
+    }
+}
+
+/// One node's populations, gathered.
+struct Gathered([[Lanes<1>; Q]; 2]);
+
+impl Pops2<1> for Gathered {
+    #[inline(always)]
+    fn get(&self, s: usize, a: usize) -> Lanes<1> {
+        self.0[s][a]
+    }
+    #[inline(always)]
+    fn set(&mut self, s: usize, a: usize, v: Lanes<1>) {
+        self.0[s][a] = v;
+    }
+}
+
+/// Collides and streams the bulk nodes `x .. x + N` of a row.
+///
+/// # Safety
+/// The nodes must be bulk nodes of the row the offsets belong to.
+#[inline(always)]
+unsafe fn bulk<const N: usize>(
+    p: &Shared,
+    k: &Consts,
+    (load, store, dens): (&[isize; Q], &[isize; Q], &[isize; Q]),
+    own: usize,
+    x: usize,
+) {
+    let xi = x as isize;
+    // SAFETY: bulk nodes satisfy 1 ≤ x, x + 1 < nx, so every offset stays inside its own
+    // array; the locations are this bundle's alone (module documentation).
+    unsafe {
+        let mut rho = [Lanes::<N>::splat(0.0); 2];
+        let mut other = [[Lanes::<N>::splat(0.0); 3]; 2];
+        for s in 0..2 {
+            rho[s] = Lanes::load(p.rho[s].add(own + x));
+            let mut d = [Lanes::<N>::splat(0.0); 9];
+            for (q, v) in d.iter_mut().enumerate() {
+                *v = Lanes::<N>::load(p.rho[s].offset(dens[2 * q + 1] + xi))
+                    - Lanes::<N>::load(p.rho[s].offset(dens[2 * q + 2] + xi));
+            }
+            other[s] = pair_gradient(d);
+        }
+        let mut io = RowBundle {
+            f: p.f,
+            load,
+            store,
+            x: xi,
+        };
+        collide(&mut io, rho, other, [Lanes::<N>::splat(0.0); 3], k);
+    }
+}
+
+/// Collides and streams one special node (next to a wall or on the x seam).
+///
+/// # Safety
+/// `sp` must be a special node of the plan the sweep belongs to.
+#[inline(always)]
+unsafe fn special(s: &Sweep<'_>, sp: &Special, (y, z, row0): (usize, usize, usize)) {
+    let (dims, n) = (s.plan.dims, s.plan.stride);
+    let idx = sp.idx as usize;
+    let x = idx - row0;
+    let mut nbr = [0usize; Q];
+    for (a, v) in nbr.iter_mut().enumerate() {
+        *v = neighbour(dims, x, y, z, a);
+    }
+    let p = &s.p;
+    // SAFETY: every index lies inside the lattice; the slots are this node's alone.
+    unsafe {
+        let mut f = Gathered([[Lanes::<1>::splat(0.0); Q]; 2]);
+        let mut rho = [Lanes::<1>::splat(0.0); 2];
+        let mut other = [[Lanes::<1>::splat(0.0); 3]; 2];
+        for c in 0..2 {
+            for a in 0..Q {
+                let at = if s.swapped { OPP[a] * n + nbr[OPP[a]] } else { a * n + idx };
+                f.0[c][a] = Lanes([*p.f[c].add(at)]);
+            }
+            rho[c] = Lanes([*p.rho[c].add(idx)]);
+            let mut d = [Lanes::<1>::splat(0.0); 9];
+            for (q, v) in d.iter_mut().enumerate() {
+                *v = Lanes([*p.rho[c].add(nbr[2 * q + 1]) - *p.rho[c].add(nbr[2 * q + 2])]);
+            }
+            other[c] = pair_gradient(d);
+        }
+        collide(&mut f, rho, other, sp.wall.map(|w| Lanes([w])), &s.k);
+        for c in 0..2 {
+            for a in 0..Q {
+                let wall = sp.solid_links & (1 << a) != 0;
+                let at = match (s.swapped, wall) {
+                    (false, false) => OPP[a] * n + idx,
+                    (false, true) => a * n + nbr[a],
+                    (true, false) => a * n + nbr[a],
+                    (true, true) => OPP[a] * n + idx,
+                };
+                *p.f[c].add(at) = f.0[c][a].0[0];
+            }
+        }
+    }
+}
+
+/// Sums the densities of plane z from layout `swapped` into `out`.
+///
+/// # Safety
+/// No sweep may write the plane's populations meanwhile; `out` has room for the lattice.
+#[inline(always)]
+unsafe fn densities_plane<const N: usize>(
+    plan: &Plan,
+    f: [*const Real; 2],
+    out: [*mut Real; 2],
+    z: usize,
+    swapped: bool,
+) {
+    let [nx, ny, _] = plan.dims;
+    let n = plan.stride;
+    for y in 0..ny {
+        let row = y + ny * z;
+        let row0 = row * nx;
+        let (load, _, _) = row_offsets(plan.dims, n, y, z, swapped);
+        // SAFETY: as for the sweep: the offsets of bulk nodes stay inside their arrays.
+        unsafe {
+            for &(xs, xe) in plan.runs_of(row) {
+                let (xs, xe) = (xs as usize, xe as usize);
+                let mut x = xs;
+                while x + N <= xe {
+                    for c in 0..2 {
+                        let mut r = Lanes::<N>::load(f[c].offset(load[0] + x as isize));
+                        for a in 1..Q {
+                            r = r + Lanes::<N>::load(f[c].offset(load[a] + x as isize));
+                        }
+                        r.store(out[c].add(row0 + x));
+                    }
+                    x += N;
+                }
+                while x < xe {
+                    for c in 0..2 {
+                        let mut r = *f[c].offset(load[0] + x as isize);
+                        for a in 1..Q {
+                            r += *f[c].offset(load[a] + x as isize);
+                        }
+                        *out[c].add(row0 + x) = r;
+                    }
+                    x += 1;
+                }
+            }
+            for sp in plan.specials_of(row) {
+                let idx = sp.idx as usize;
+                let x = idx - row0;
+                for c in 0..2 {
+                    let at = |a: usize| {
+                        if swapped {
+                            OPP[a] * n + neighbour(plan.dims, x, y, z, OPP[a])
+                        } else {
+                            a * n + idx
+                        }
+                    };
+                    let mut r = *f[c].add(at(0));
+                    for a in 1..Q {
+                        r += *f[c].add(at(a));
+                    }
+                    *out[c].add(idx) = r;
+                }
+            }
+        }
+    }
+}
+
+/// Collides and streams every fluid node of plane z.
+///
+/// # Safety
+/// The sweep's pointers must address a lattice of the plan's size, and no other thread
+/// may touch this plane's nodes' slots meanwhile.
+#[inline(always)]
+unsafe fn plane<const N: usize>(s: &Sweep<'_>, z: usize) {
+    let [nx, ny, _] = s.plan.dims;
+    for y in 0..ny {
+        let row = y + ny * z;
+        let own = row * nx;
+        let (load, store, dens) = row_offsets(s.plan.dims, s.plan.stride, y, z, s.swapped);
+        let offsets = (&load, &store, &dens);
+        // SAFETY: the plan's runs are bulk nodes of this row, its specials this row's.
+        unsafe {
+            for &(xs, xe) in s.plan.runs_of(row) {
+                let (xs, xe) = (xs as usize, xe as usize);
+                let mut x = xs;
+                while x + N <= xe {
+                    bulk::<N>(&s.p, &s.k, offsets, own, x);
+                    x += N;
+                }
+                while x < xe {
+                    bulk::<1>(&s.p, &s.k, offsets, own, x);
+                    x += 1;
+                }
+            }
+            for sp in s.plan.specials_of(row) {
+                special(s, sp, (y, z, own));
+            }
+        }
+    }
+}
+
+/// Sweeps planes `z0 .. z1` and sums the next densities of `z0 + 1 ..= z1 − 2` behind.
+///
+/// # Safety
+/// As for [`plane`], for the slab; other threads may sweep other slabs.
+#[inline(always)]
+unsafe fn slab<const N: usize>(s: &Sweep<'_>, z0: usize, z1: usize) {
+    let f = s.p.f.map(|p| p as *const Real);
+    for z in z0..z1 {
+        // SAFETY: forwarded; plane z − 1's next populations were all written by planes
+        // z − 2 ..= z of this slab.
+        unsafe {
+            plane::<N>(s, z);
+            if z >= z0 + 2 {
+                densities_plane::<N>(s.plan, f, s.p.next, z - 1, !s.swapped);
+            }
+        }
+    }
+}
+
+/// [`slab`] for the instruction set `isa`.
+///
+/// # Safety
+/// As for [`slab`], and `isa` must be supported.
+pub(super) unsafe fn slab_for(isa: Isa, s: &Sweep<'_>, z0: usize, z1: usize) {
+    // SAFETY: forwarded.
+    unsafe {
+        match isa {
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx512 => slab_avx512(s, z0, z1),
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx2 => slab_avx2(s, z0, z1),
+            _ => slab::<2>(s, z0, z1),
+        }
+    }
+}
+
+/// [`densities_plane`] for the instruction set `isa`.
+///
+/// # Safety
+/// As for [`densities_plane`], and `isa` must be supported.
+pub(super) unsafe fn densities_for(
+    isa: Isa,
+    plan: &Plan,
+    f: [*const Real; 2],
+    out: [*mut Real; 2],
+    z: usize,
+    swapped: bool,
+) {
+    // SAFETY: forwarded.
+    unsafe {
+        match isa {
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx512 => densities_avx512(plan, f, out, z, swapped),
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx2 => densities_avx2(plan, f, out, z, swapped),
+            _ => densities_plane::<2>(plan, f, out, z, swapped),
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn slab_avx2(s: &Sweep<'_>, z0: usize, z1: usize) {
+    // SAFETY: forwarded.
+    unsafe { slab::<4>(s, z0, z1) }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx2,fma")]
+unsafe fn slab_avx512(s: &Sweep<'_>, z0: usize, z1: usize) {
+    // SAFETY: forwarded.
+    unsafe { slab::<8>(s, z0, z1) }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn densities_avx2(plan: &Plan, f: [*const Real; 2], out: [*mut Real; 2], z: usize, swapped: bool) {
+    // SAFETY: forwarded.
+    unsafe { densities_plane::<4>(plan, f, out, z, swapped) }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx2,fma")]
+unsafe fn densities_avx512(plan: &Plan, f: [*const Real; 2], out: [*mut Real; 2], z: usize, swapped: bool) {
+    // SAFETY: forwarded.
+    unsafe { densities_plane::<8>(plan, f, out, z, swapped) }
+}
+
+/// The stride of a component's populations for `nodes` nodes.
+pub(super) fn stride_for(nodes: usize) -> usize {
+    crate::field::stride_for(nodes)
+}
+
+/// A component's populations.
+pub(super) fn field(nodes: usize) -> PopulationField {
+    PopulationField::new(nodes)
+}
