@@ -396,16 +396,16 @@ impl<const N: usize> Pops2<N> for RowBundle<'_> {
     }
 }
 
-/// One node's populations, gathered.
-struct Gathered([[Lanes<1>; Q]; 2]);
+/// Up to `N` nodes' populations, gathered lane by lane.
+struct Gathered<const N: usize>([[Lanes<N>; Q]; 2]);
 
-impl Pops2<1> for Gathered {
+impl<const N: usize> Pops2<N> for Gathered<N> {
     #[inline(always)]
-    fn get(&self, s: usize, a: usize) -> Lanes<1> {
+    fn get(&self, s: usize, a: usize) -> Lanes<N> {
         self.0[s][a]
     }
     #[inline(always)]
-    fn set(&mut self, s: usize, a: usize, v: Lanes<1>) {
+    fn set(&mut self, s: usize, a: usize, v: Lanes<N>) {
         self.0[s][a] = v;
     }
 }
@@ -447,50 +447,98 @@ unsafe fn bulk<const N: usize>(
     }
 }
 
-/// Collides and streams one special node (next to a wall or on the x seam).
-///
-/// # Safety
-/// `sp` must be a special node of the plan the sweep belongs to.
-#[inline(always)]
-unsafe fn special(s: &Sweep<'_>, sp: &Special, (y, z, row0): (usize, usize, usize)) {
-    let (dims, n) = (s.plan.dims, s.plan.stride);
-    let idx = sp.idx as usize;
-    let x = idx - row0;
-    let mut nbr = [0usize; Q];
-    for (a, v) in nbr.iter_mut().enumerate() {
-        *v = neighbour(dims, x, y, z, a);
+/// Special nodes (next to a wall or on the x seam) waiting to be collided together as
+/// one bundle: each with its neighbours' indices.
+struct Specials<'a, const N: usize> {
+    nodes: [Option<(&'a Special, [usize; Q])>; N],
+    len: usize,
+}
+
+impl<'a, const N: usize> Specials<'a, N> {
+    fn new() -> Self {
+        Self {
+            nodes: [None; N],
+            len: 0,
+        }
     }
-    let p = &s.p;
-    // SAFETY: every index lies inside the lattice; the slots are this node's alone.
-    unsafe {
-        let mut f = Gathered([[Lanes::<1>::splat(0.0); Q]; 2]);
-        let mut rho = [Lanes::<1>::splat(0.0); 2];
-        let mut other = [[Lanes::<1>::splat(0.0); 3]; 2];
-        for c in 0..2 {
-            for a in 0..Q {
-                let at = if s.swapped { OPP[a] * n + nbr[OPP[a]] } else { a * n + idx };
-                f.0[c][a] = Lanes([*p.f[c].add(at)]);
-            }
-            rho[c] = Lanes([*p.rho[c].add(idx)]);
-            let mut d = [Lanes::<1>::splat(0.0); 9];
-            for (q, v) in d.iter_mut().enumerate() {
-                *v = Lanes([*p.rho[c].add(nbr[2 * q + 1]) - *p.rho[c].add(nbr[2 * q + 2])]);
-            }
-            other[c] = pair_gradient(d);
+
+    /// Adds special node `sp` of the row (y, z) starting at node `row0`, and collides
+    /// the bundle once it is full.
+    ///
+    /// # Safety
+    /// `sp` must be a special node of the sweep's plan, in that row.
+    #[inline(always)]
+    unsafe fn push(&mut self, s: &Sweep<'_>, sp: &'a Special, (y, z, row0): (usize, usize, usize)) {
+        let x = sp.idx as usize - row0;
+        let mut nbr = [0usize; Q];
+        for (a, v) in nbr.iter_mut().enumerate() {
+            *v = neighbour(s.plan.dims, x, y, z, a);
         }
-        collide(&mut f, rho, other, sp.wall.map(|w| Lanes([w])), &s.k);
-        for c in 0..2 {
-            for a in 0..Q {
-                let wall = sp.solid_links & (1 << a) != 0;
-                let at = match (s.swapped, wall) {
-                    (false, false) => OPP[a] * n + idx,
-                    (false, true) => a * n + nbr[a],
-                    (true, false) => a * n + nbr[a],
-                    (true, true) => OPP[a] * n + idx,
-                };
-                *p.f[c].add(at) = f.0[c][a].0[0];
+        self.nodes[self.len] = Some((sp, nbr));
+        self.len += 1;
+        if self.len == N {
+            // SAFETY: forwarded.
+            unsafe { self.flush(s) };
+        }
+    }
+
+    /// Gathers, collides and scatters the waiting nodes (unused lanes repeat the first
+    /// node's values and are not stored).
+    ///
+    /// # Safety
+    /// As for [`Specials::push`].
+    #[inline(always)]
+    unsafe fn flush(&mut self, s: &Sweep<'_>) {
+        if self.len == 0 {
+            return;
+        }
+        let n = s.plan.stride;
+        let p = &s.p;
+        let first = self.nodes[0].unwrap();
+        // SAFETY: every index lies inside the lattice; the slots are these nodes' alone.
+        unsafe {
+            let mut f = Gathered([[Lanes::<N>::splat(0.0); Q]; 2]);
+            let mut rho = [Lanes::<N>::splat(0.0); 2];
+            let mut d = [[Lanes::<N>::splat(0.0); 9]; 2];
+            let mut wall = [Lanes::<N>::splat(0.0); 3];
+            for l in 0..N {
+                let (sp, nbr) = self.nodes[l].unwrap_or(first);
+                let idx = sp.idx as usize;
+                for c in 0..2 {
+                    for a in 0..Q {
+                        let at = if s.swapped { OPP[a] * n + nbr[OPP[a]] } else { a * n + idx };
+                        f.0[c][a].0[l] = *p.f[c].add(at);
+                    }
+                    rho[c].0[l] = *p.rho[c].add(idx);
+                    for q in 0..9 {
+                        d[c][q].0[l] = *p.rho[c].add(nbr[2 * q + 1]) - *p.rho[c].add(nbr[2 * q + 2]);
+                    }
+                }
+                for k in 0..3 {
+                    wall[k].0[l] = sp.wall[k];
+                }
+            }
+            let other = [pair_gradient(d[0]), pair_gradient(d[1])];
+            collide(&mut f, rho, other, wall, &s.k);
+            for l in 0..self.len {
+                let (sp, nbr) = self.nodes[l].unwrap();
+                let idx = sp.idx as usize;
+                for c in 0..2 {
+                    for a in 0..Q {
+                        let wall = sp.solid_links & (1 << a) != 0;
+                        let at = match (s.swapped, wall) {
+                            (false, false) => OPP[a] * n + idx,
+                            (false, true) => a * n + nbr[a],
+                            (true, false) => a * n + nbr[a],
+                            (true, true) => OPP[a] * n + idx,
+                        };
+                        *p.f[c].add(at) = f.0[c][a].0[l];
+                    }
+                }
             }
         }
+        self.nodes = [None; N];
+        self.len = 0;
     }
 }
 
@@ -568,6 +616,7 @@ unsafe fn densities_plane<const N: usize>(
 #[inline(always)]
 unsafe fn plane<const N: usize>(s: &Sweep<'_>, z: usize) {
     let [nx, ny, _] = s.plan.dims;
+    let mut specials = Specials::<N>::new();
     for y in 0..ny {
         let row = y + ny * z;
         let own = row * nx;
@@ -588,10 +637,12 @@ unsafe fn plane<const N: usize>(s: &Sweep<'_>, z: usize) {
                 }
             }
             for sp in s.plan.specials_of(row) {
-                special(s, sp, (y, z, own));
+                specials.push(s, sp, (y, z, own));
             }
         }
     }
+    // SAFETY: as above.
+    unsafe { specials.flush(s) };
 }
 
 /// Sweeps planes `z0 .. z1` and sums the next densities of `z0 + 1 ..= z1 − 2` behind.
