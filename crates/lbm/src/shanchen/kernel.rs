@@ -32,7 +32,7 @@ use crate::Real;
 use crate::field::PopulationField;
 use crate::lanes::Lanes;
 use crate::lattice::{C, OPP, Q, W};
-use crate::streaming::Isa;
+use crate::streaming::{Isa, RunCutter, wrap};
 
 use super::{Forcing, TwoComponentParams};
 
@@ -58,28 +58,6 @@ pub(super) struct Plan {
     specials: Vec<Special>,
 }
 
-/// `i + c` on a periodic axis of length `len`, for `c ∈ {−1, 0, 1}`.
-#[inline(always)]
-fn wrap(i: usize, c: i32, len: usize) -> usize {
-    match c {
-        0 => i,
-        1 => {
-            if i + 1 == len {
-                0
-            } else {
-                i + 1
-            }
-        }
-        _ => {
-            if i == 0 {
-                len - 1
-            } else {
-                i - 1
-            }
-        }
-    }
-}
-
 impl Plan {
     pub(super) fn new(dims: [usize; 3], solid: &[bool], stride: usize) -> Self {
         let [nx, ny, nz] = dims;
@@ -93,7 +71,7 @@ impl Plan {
         };
         for z in 0..nz {
             for y in 0..ny {
-                let mut start: Option<usize> = None;
+                let mut cut = RunCutter::default();
                 for x in 0..nx {
                     let idx = x + nx * (y + ny * z);
                     let mut bulk = false;
@@ -119,18 +97,9 @@ impl Plan {
                             });
                         }
                     }
-                    match (bulk, start) {
-                        (true, None) => start = Some(x),
-                        (false, Some(s)) => {
-                            plan.runs.push((s as u32, x as u32));
-                            start = None;
-                        }
-                        _ => {}
-                    }
+                    cut.node(x, bulk, &mut plan.runs);
                 }
-                if let Some(s) = start {
-                    plan.runs.push((s as u32, nx as u32));
-                }
+                cut.end(nx, &mut plan.runs);
                 plan.row_runs.push(plan.runs.len() as u32);
                 plan.row_specials.push(plan.specials.len() as u32);
             }

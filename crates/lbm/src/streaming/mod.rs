@@ -37,4 +37,4 @@ use isa::*;
 use kernel::*;
 pub(crate) use kernel::{Populations, Sweep};
 use plan::*;
-pub(crate) use plan::{Plan, neighbour};
+pub(crate) use plan::{Plan, RunCutter, neighbour, wrap};

@@ -29,6 +29,35 @@ pub(crate) struct Plan {
     pub links: Vec<(u8, LinkRule)>,
 }
 
+/// Cuts a row's nodes into runs of consecutive bulk nodes `(start, end)`.
+#[derive(Default)]
+pub(crate) struct RunCutter {
+    start: Option<usize>,
+}
+
+impl RunCutter {
+    /// Node x of the row is (`bulk`) or is not in a run.
+    #[inline]
+    pub(crate) fn node(&mut self, x: usize, bulk: bool, runs: &mut Vec<(u32, u32)>) {
+        match (bulk, self.start) {
+            (true, None) => self.start = Some(x),
+            (false, Some(s)) => {
+                runs.push((s as u32, x as u32));
+                self.start = None;
+            }
+            _ => {}
+        }
+    }
+
+    /// Closes the row of `nx` nodes.
+    #[inline]
+    pub(crate) fn end(self, nx: usize, runs: &mut Vec<(u32, u32)>) {
+        if let Some(s) = self.start {
+            runs.push((s as u32, nx as u32));
+        }
+    }
+}
+
 /// `i + c` on a periodic axis of length `len`, for `c ∈ {−1, 0, 1}`.
 #[inline(always)]
 pub(crate) fn wrap(i: usize, c: i32, len: usize) -> usize {
@@ -76,7 +105,7 @@ impl Plan {
         };
         for z in 0..nz {
             for y in 0..ny {
-                let mut run_start: Option<usize> = None;
+                let mut cut = RunCutter::default();
                 for x in 0..nx {
                     let idx = geometry.index(x, y, z);
                     let mut bulk = false;
@@ -102,18 +131,9 @@ impl Plan {
                             });
                         }
                     }
-                    match (bulk, run_start) {
-                        (true, None) => run_start = Some(x),
-                        (false, Some(s)) => {
-                            plan.runs.push((s as u32, x as u32));
-                            run_start = None;
-                        }
-                        _ => {}
-                    }
+                    cut.node(x, bulk, &mut plan.runs);
                 }
-                if let Some(s) = run_start {
-                    plan.runs.push((s as u32, nx as u32));
-                }
+                cut.end(nx, &mut plan.runs);
                 plan.row_runs.push(plan.runs.len() as u32);
                 plan.row_specials.push(plan.specials.len() as u32);
             }
