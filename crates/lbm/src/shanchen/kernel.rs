@@ -29,10 +29,9 @@
 //! depend on the thread count.
 
 use crate::Real;
-use crate::field::PopulationField;
 use crate::lanes::Lanes;
 use crate::lattice::{C, OPP, Q, W};
-use crate::streaming::{Isa, RunCutter, wrap};
+use crate::streaming::{Isa, RunCutter, neighbour, wrap};
 
 use super::{Forcing, TwoComponentParams};
 
@@ -116,19 +115,12 @@ impl Plan {
     }
 }
 
-/// Linear index of the periodic neighbour `x + e_a`.
-#[inline(always)]
-pub(super) fn neighbour(dims: [usize; 3], x: usize, y: usize, z: usize, a: usize) -> usize {
-    let [nx, ny, nz] = dims;
-    wrap(x, C[a][0], nx) + nx * (wrap(y, C[a][1], ny) + ny * wrap(z, C[a][2], nz))
-}
-
 /// The constants of the collision.
 #[derive(Clone, Copy)]
 pub(super) struct Consts {
     tau: [Real; 2],
+    /// `ω_σ = 1/τ_σ`.
     omega: [Real; 2],
-    inv_tau: [Real; 2],
     g: Real,
     g_solid: [Real; 2],
     acceleration: [[Real; 3]; 2],
@@ -140,7 +132,6 @@ impl Consts {
         Self {
             tau: p.tau,
             omega: p.tau.map(|t| 1.0 / t),
-            inv_tau: p.tau.map(|t| 1.0 / t),
             g: p.g,
             g_solid: p.g_solid,
             acceleration: p.acceleration,
@@ -266,10 +257,10 @@ fn collide<const N: usize>(
     } else {
         // Velocity shift (Eqs. 15–16).
         // One division each (0 where the divisor is not positive).
-        let inv_weight = ratio(L::<N>::splat(1.0), rho[0] * k.inv_tau[0] + rho[1] * k.inv_tau[1]);
+        let inv_weight = ratio(L::<N>::splat(1.0), rho[0] * k.omega[0] + rho[1] * k.omega[1]);
         let shift = [0, 1].map(|s| ratio(L::<N>::splat(k.tau[s]), rho[s]));
         for d in 0..3 {
-            let common = (j[0][d] * k.inv_tau[0] + j[1][d] * k.inv_tau[1]) * inv_weight;
+            let common = (j[0][d] * k.omega[0] + j[1][d] * k.omega[1]) * inv_weight;
             for s in 0..2 {
                 u[s][d] = common + force[s][d] * shift[s];
             }
@@ -700,14 +691,4 @@ unsafe fn densities_avx2(plan: &Plan, f: [*const Real; 2], out: [*mut Real; 2], 
 unsafe fn densities_avx512(plan: &Plan, f: [*const Real; 2], out: [*mut Real; 2], z: usize, swapped: bool) {
     // SAFETY: forwarded.
     unsafe { densities_plane::<8>(plan, f, out, z, swapped) }
-}
-
-/// The stride of a component's populations for `nodes` nodes.
-pub(super) fn stride_for(nodes: usize) -> usize {
-    crate::field::stride_for(nodes)
-}
-
-/// A component's populations.
-pub(super) fn field(nodes: usize) -> PopulationField {
-    PopulationField::new(nodes)
 }

@@ -139,11 +139,11 @@ impl TwoComponent {
             n < u32::MAX as usize,
             "lattice too large for 32-bit node indices"
         );
-        let stride = kernel::stride_for(n);
+        let stride = crate::field::stride_for(n);
         let mut this = Self {
             dims,
             plan: kernel::Plan::new(dims, &solid, stride),
-            f: [kernel::field(n), kernel::field(n)],
+            f: [PopulationField::new(n), PopulationField::new(n)],
             swapped: false,
             rho: [vec![0.0; n], vec![0.0; n]],
             next_rho: [vec![0.0; n], vec![0.0; n]],

@@ -80,14 +80,12 @@ pub(crate) fn wrap(i: usize, c: i32, len: usize) -> usize {
     }
 }
 
-/// Linear index of the periodic neighbour `x + e_a`.
-#[inline]
+/// Linear index of the periodic neighbour `x + e_a` (no integer division: the sweeps'
+/// gathered paths call it per node).
+#[inline(always)]
 pub(crate) fn neighbour(dims: [usize; 3], x: usize, y: usize, z: usize, a: usize) -> usize {
     let [nx, ny, nz] = dims;
-    let xn = (x as isize + C[a][0] as isize).rem_euclid(nx as isize) as usize;
-    let yn = (y as isize + C[a][1] as isize).rem_euclid(ny as isize) as usize;
-    let zn = (z as isize + C[a][2] as isize).rem_euclid(nz as isize) as usize;
-    xn + nx * (yn + ny * zn)
+    wrap(x, C[a][0], nx) + nx * (wrap(y, C[a][1], ny) + ny * wrap(z, C[a][2], nz))
 }
 
 impl Plan {
