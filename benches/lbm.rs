@@ -35,7 +35,12 @@ const TWO_BYTES_PER_NODE: f64 = (2.0 * 2.0 * 19.0 + 4.0) * 8.0;
 
 /// Two-component MLUPS and the single-phase BGK MLUPS on the same lattice, sampled
 /// alternately, with the bandwidth.
-fn measure_two(n: usize, pool: Arc<rayon::ThreadPool>, stream: &mut Bandwidth, reps: usize) -> (f64, f64, f64) {
+fn measure_two(
+    n: usize,
+    pool: Arc<rayon::ThreadPool>,
+    stream: &mut Bandwidth,
+    reps: usize,
+) -> (f64, f64, f64) {
     let params = TwoComponentParams {
         tau: [1.0, 1.0],
         g: 0.9,
@@ -45,12 +50,20 @@ fn measure_two(n: usize, pool: Arc<rayon::ThreadPool>, stream: &mut Bandwidth, r
     };
     let cells = n * n * n;
     let mut two = TwoComponent::new([n, n, n], vec![false; cells], params, |i| {
-        if (i % n) < n / 2 { [2.04, 0.058] } else { [0.058, 2.04] }
+        if (i % n) < n / 2 {
+            [2.04, 0.058]
+        } else {
+            [0.058, 2.04]
+        }
     })
     .with_pool(pool.clone());
     let mut one = Solver::new(
         Geometry::new(n, n, n),
-        Params { tau: 1.0, collision: Collision::Bgk, force: [1e-6, 0.0, 0.0] },
+        Params {
+            tau: 1.0,
+            collision: Collision::Bgk,
+            force: [1e-6, 0.0, 0.0],
+        },
     )
     .unwrap()
     .with_pool(pool.clone());
@@ -155,7 +168,12 @@ fn main() {
         .and_then(|s| s.parse().ok())
         .unwrap_or(128);
     if two > 0 {
-        let pool = Arc::new(rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap());
+        let pool = Arc::new(
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(2)
+                .build()
+                .unwrap(),
+        );
         let (m2, m1, bw) = measure_two(two, pool, &mut stream, reps);
         let limit = bw * 1e9 / TWO_BYTES_PER_NODE / 1e6;
         println!(

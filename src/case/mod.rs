@@ -27,13 +27,13 @@ pub use crate::kinds::settling_sphere::{
     SphereSection, schiller_naumann_speed,
 };
 pub use common::{
-    CheckpointSection, CollisionName, Derived, DerivedEntry, FluidSection, LatticeSection,
-    BASE_BYTES, BYTES_PER_CELL, RunSection, STATE_BYTES_PER_CELL, available_memory_bytes, estimated_memory_bytes,
+    BASE_BYTES, BYTES_PER_CELL, CheckpointSection, CollisionName, Derived, DerivedEntry,
+    FluidSection, LatticeSection, RunSection, STATE_BYTES_PER_CELL, available_memory_bytes,
+    estimated_memory_bytes,
 };
 pub(crate) use common::{
     cells, default_check_interval, default_max_steps, default_tolerance, lattice_fits,
-    lattice_fits_with,
-    particles_fit, positive, run_step_limit, validate_run_control,
+    lattice_fits_with, particles_fit, positive, run_step_limit, validate_run_control,
 };
 pub use sections::{
     CouplingSection, DistributionName, MaterialSection, SampleSection, SurfacePointName,

@@ -290,7 +290,9 @@ impl PermeabilityCase {
         self.lattice.validate(ctx)?;
         self.run.validate(ctx)?;
         let dx = self.lattice.dx;
-        let v = self.structure.voxels(ctx, dx, 0, crate::case::STATE_BYTES_PER_CELL)?;
+        let v = self
+            .structure
+            .voxels(ctx, dx, 0, crate::case::STATE_BYTES_PER_CELL)?;
         if v.solid.iter().all(|&b| !b) {
             return Err(ctx.invalid(
                 self.structure.key(),

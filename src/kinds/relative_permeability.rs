@@ -16,7 +16,9 @@ use serde_json::{Map, Value, json};
 
 use super::permeability::{PermeabilityCase, PermeabilitySetup, StructureSection, StructureType};
 use super::{Build, Guards, Kind, Model, Observation, Schedule, StepLimit};
-use crate::case::{CheckpointSection, CollisionName, Context, Derived, FluidSection, LatticeSection};
+use crate::case::{
+    CheckpointSection, CollisionName, Context, Derived, FluidSection, LatticeSection,
+};
 use crate::driver::RunStats;
 use crate::engine::Engine;
 use crate::error::{CaseError, RunError};
@@ -308,12 +310,16 @@ pub fn huang_cos(g_solid: [f64; 2], g: f64, major: f64, minor: f64) -> f64 {
 impl RelpermCase {
     fn two_phase_checked(&self, ctx: &Context) -> Result<([f64; 2], f64), CaseError> {
         let t = &self.two_phase;
-        for (key, tau) in [("two_phase.tau_water", t.tau_water), ("two_phase.tau_oil", t.tau_oil)] {
+        for (key, tau) in [
+            ("two_phase.tau_water", t.tau_water),
+            ("two_phase.tau_oil", t.tau_oil),
+        ] {
             if !(tau > 0.5 && tau <= 3.0) {
                 return Err(ctx.invalid(
                     key,
                     tau.to_string(),
-                    "must be in (0.5, 3]; the calibration is at 1 (docs/relative_permeability.md)".into(),
+                    "must be in (0.5, 3]; the calibration is at 1 (docs/relative_permeability.md)"
+                        .into(),
                 ));
             }
         }
@@ -451,8 +457,17 @@ impl RelpermCase {
                 })?;
                 let ny = crate::case::cells(ctx, "structure.height", h, dx, 8)? + 2;
                 let nx = 4;
-                crate::case::lattice_fits_with(ctx, "lattice.dx", dx, [nx, ny, 1], EXTRA_BYTES_PER_CELL, STATE_BYTES_PER_CELL)?;
-                let solid: Vec<bool> = (0..nx * ny).map(|i| i / nx == 0 || i / nx == ny - 1).collect();
+                crate::case::lattice_fits_with(
+                    ctx,
+                    "lattice.dx",
+                    dx,
+                    [nx, ny, 1],
+                    EXTRA_BYTES_PER_CELL,
+                    STATE_BYTES_PER_CELL,
+                )?;
+                let solid: Vec<bool> = (0..nx * ny)
+                    .map(|i| i / nx == 0 || i / nx == ny - 1)
+                    .collect();
                 (
                     [nx, ny, 1],
                     solid,
@@ -510,7 +525,14 @@ impl RelpermCase {
             // of the structure no longer touch across the faces.
             let [nx, ny, nz] = dims;
             let (my, mz) = (ny + 1, nz + 1);
-            crate::case::lattice_fits_with(ctx, "lattice.dx", dx, [nx, my, mz], EXTRA_BYTES_PER_CELL, STATE_BYTES_PER_CELL)?;
+            crate::case::lattice_fits_with(
+                ctx,
+                "lattice.dx",
+                dx,
+                [nx, my, mz],
+                EXTRA_BYTES_PER_CELL,
+                STATE_BYTES_PER_CELL,
+            )?;
             let mut walled = vec![true; nx * my * mz];
             for z in 0..nz {
                 for y in 0..ny {
@@ -675,7 +697,9 @@ fn sample_structure(
         "last" => names[names.len() - 1].clone(),
         w => {
             let found = names.iter().find(|n| {
-                *n == w || (w.parse::<u64>().ok().is_some() && n.parse::<u64>().ok() == w.parse::<u64>().ok())
+                *n == w
+                    || (w.parse::<u64>().ok().is_some()
+                        && n.parse::<u64>().ok() == w.parse::<u64>().ok())
             });
             match found {
                 Some(n) => n.clone(),
@@ -710,7 +734,9 @@ fn sample_structure(
             let s = t.remove("structure").ok_or("no [structure]")?;
             let mut m = toml::Table::new();
             m.insert("structure".into(), s);
-            toml::Value::Table(m).try_into().map_err(|e: toml::de::Error| e.to_string())
+            toml::Value::Table(m)
+                .try_into()
+                .map_err(|e: toml::de::Error| e.to_string())
         })
         .map_err(|e| {
             ctx.invalid(
@@ -735,7 +761,9 @@ struct Filling {
 /// (periodic), nearest first; ties by node index.
 fn filling_order(dims: [usize; 3], solid: &[bool]) -> Filling {
     let d2 = distance_squared(dims, solid);
-    let mut order: Vec<u32> = (0..solid.len() as u32).filter(|&i| !solid[i as usize]).collect();
+    let mut order: Vec<u32> = (0..solid.len() as u32)
+        .filter(|&i| !solid[i as usize])
+        .collect();
     order.sort_by(|&a, &b| d2[a as usize].total_cmp(&d2[b as usize]).then(a.cmp(&b)));
     Filling { order }
 }
@@ -823,7 +851,13 @@ fn splitmix(state: &mut u64) -> u64 {
 /// The water fraction φ of each node for water saturation `s_w` (0 on solid nodes):
 /// pure phases by wettability; the random indicator averaged once over the
 /// neighbours (a node-by-node emulsion is the sharpest start there is).
-fn placement(case: &RelpermCase, s: &RelpermSetup, fill: &Filling, s_w: f64, index: usize) -> Vec<f64> {
+fn placement(
+    case: &RelpermCase,
+    s: &RelpermSetup,
+    fill: &Filling,
+    s_w: f64,
+    index: usize,
+) -> Vec<f64> {
     let n = s.solid.len();
     let mut water = vec![0.0; n];
     let fluid = fill.order.len();
@@ -838,7 +872,8 @@ fn placement(case: &RelpermCase, s: &RelpermSetup, fill: &Filling, s_w: f64, ind
             }
         }
         Placement::Random => {
-            let mut state = case.relative_permeability.seed ^ (index as u64).wrapping_mul(0xA24B_AED4_963E_E407);
+            let mut state = case.relative_permeability.seed
+                ^ (index as u64).wrapping_mul(0xA24B_AED4_963E_E407);
             let mut ind = vec![0.0; n];
             for (i, w) in ind.iter_mut().enumerate() {
                 let u = (splitmix(&mut state) >> 11) as f64 / (1u64 << 53) as f64;
@@ -920,7 +955,11 @@ impl Kind for RelpermCase {
         d.push("cells nx", None, Some(s.dims[0] as f64));
         d.push("cells ny (walls included)", None, Some(s.dims[1] as f64));
         d.push("cells nz (walls included)", None, Some(s.dims[2] as f64));
-        d.push("porosity (voxelised, walls included)", None, Some(s.porosity));
+        d.push(
+            "porosity (voxelised, walls included)",
+            None,
+            Some(s.porosity),
+        );
         d.push("fluid nodes", None, Some(s.fluid_nodes as f64));
         d.push("τ water", None, Some(t.tau_water));
         d.push("τ oil", None, Some(t.tau_oil));
@@ -932,13 +971,25 @@ impl Kind for RelpermCase {
         d.push("G (fluid–fluid)", None, Some(t.g));
         d.push("G_s water", None, Some(s.params.g_solid[0]));
         d.push("G_s oil", None, Some(s.params.g_solid[1]));
-        d.push("contact angle through water (Huang et al. 2007), °", None, Some(s.contact_angle));
+        d.push(
+            "contact angle through water (Huang et al. 2007), °",
+            None,
+            Some(s.contact_angle),
+        );
         d.push(
             "body force density on each phase",
-            Some((s.units.force_density_to_si(self.relative_permeability.force_lattice), "N/m³")),
+            Some((
+                s.units
+                    .force_density_to_si(self.relative_permeability.force_lattice),
+                "N/m³",
+            )),
             Some(self.relative_permeability.force_lattice),
         );
-        d.push("saturations", None, Some(self.relative_permeability.saturations.len() as f64));
+        d.push(
+            "saturations",
+            None,
+            Some(self.relative_permeability.saturations.len() as f64),
+        );
         d.push(
             "estimated memory",
             Some((
@@ -965,11 +1016,14 @@ impl Kind for RelpermCase {
         if !env.restoring {
             // k_abs first: the single-phase solver on the same lattice.
             let (case, setup) = self.absolute_case(s);
-            env.progress.update(0, "absolute permeability (single phase)".into());
+            env.progress
+                .update(0, "absolute permeability (single phase)".into());
             let mut model = case.build(&setup, env)?;
             let (k, steps, converged) = crate::driver::converge(model.as_mut(), env.stop)?;
             if env.stop.load(std::sync::atomic::Ordering::Relaxed) {
-                return Err(RunError::Stopped("during the absolute-permeability solve".into()));
+                return Err(RunError::Stopped(
+                    "during the absolute-permeability solve".into(),
+                ));
             }
             progress.k_abs = k;
             progress.abs_steps = steps;
@@ -1119,7 +1173,8 @@ impl RelpermModel {
             ],
         )?;
         results.set_group_attr("relative_permeability", "absolute_permeability_m2", k_abs)?;
-        let mut csv = String::from("target_saturation,water_saturation,k_rw,k_ro,steps,converged\n");
+        let mut csv =
+            String::from("target_saturation,water_saturation,k_rw,k_ro,steps,converged\n");
         for p in pts {
             csv.push_str(&format!(
                 "{},{},{},{},{},{}\n",
@@ -1146,7 +1201,10 @@ impl Model for RelpermModel {
         Some(&self.setup.units)
     }
     fn guards(&self) -> Guards {
-        Guards::lattice(self.case.lattice.max_mach, "relative_permeability.force_lattice")
+        Guards::lattice(
+            self.case.lattice.max_mach,
+            "relative_permeability.force_lattice",
+        )
     }
     fn schedule(&self) -> Schedule {
         let n = self.case.relative_permeability.saturations.len() as u64;
@@ -1180,7 +1238,9 @@ impl Model for RelpermModel {
                 step,
                 what: "a non-finite or non-positive density".into(),
                 place: "the two-component lattice".into(),
-                hint: "lower relative_permeability.force_lattice or use the calibrated two_phase set".into(),
+                hint:
+                    "lower relative_permeability.force_lattice or use the calibrated two_phase set"
+                        .into(),
             });
         }
         let mach = m.max_speed * 3f64.sqrt();
@@ -1203,7 +1263,8 @@ impl Model for RelpermModel {
                 && (kr[1] - o).abs() < tol * kr[1].abs().max(0.01)
         });
         let change = p.last.map_or(f64::INFINITY, |(w, o)| {
-            ((kr[0] - w).abs() / kr[0].abs().max(0.01)).max((kr[1] - o).abs() / kr[1].abs().max(0.01))
+            ((kr[0] - w).abs() / kr[0].abs().max(0.01))
+                .max((kr[1] - o).abs() / kr[1].abs().max(0.01))
         });
         let index = p.index;
         let total = self.case.relative_permeability.saturations.len();
@@ -1213,7 +1274,10 @@ impl Model for RelpermModel {
             ("k_rw", kr[0]),
             ("k_ro", kr[1]),
             ("change", change),
-            ("max_velocity_m_s", self.setup.units.velocity_to_si(m.max_speed)),
+            (
+                "max_velocity_m_s",
+                self.setup.units.velocity_to_si(m.max_speed),
+            ),
         ];
         let message = format!(
             "S_w {:.3} ({}/{total}): k_rw {:.4}, k_ro {:.4}, change {change:.1e}",
@@ -1253,10 +1317,16 @@ impl Model for RelpermModel {
         let s = &self.setup;
         let u = &s.units;
         let mut m = Map::new();
-        m.insert("absolute_permeability_m2".into(), json!(u.area_to_si(p.k_abs)));
+        m.insert(
+            "absolute_permeability_m2".into(),
+            json!(u.area_to_si(p.k_abs)),
+        );
         m.insert("absolute_permeability_lattice".into(), json!(p.k_abs));
         m.insert("absolute_permeability_steps".into(), json!(p.abs_steps));
-        m.insert("absolute_permeability_converged".into(), json!(p.abs_converged));
+        m.insert(
+            "absolute_permeability_converged".into(),
+            json!(p.abs_converged),
+        );
         m.insert("porosity".into(), json!(s.porosity));
         m.insert("structure".into(), json!(s.source));
         m.insert("contact_angle_deg".into(), json!(s.contact_angle));
@@ -1275,18 +1345,27 @@ impl Model for RelpermModel {
             json!(p.points.iter().map(|p| p.converged).collect::<Vec<bool>>()),
         );
         m.insert("saturations_done".into(), json!(p.points.len()));
-        let e = endpoints(&p.points, self.case.relative_permeability.endpoint_threshold);
+        let e = endpoints(
+            &p.points,
+            self.case.relative_permeability.endpoint_threshold,
+        );
         let opt = |v: Option<f64>| v.map_or(Value::Null, |x| json!(x));
         m.insert("connate_water_saturation".into(), opt(e.connate_water));
         m.insert("residual_oil_saturation".into(), opt(e.residual_oil));
         m.insert("crossing_saturation".into(), opt(e.crossing.map(|c| c.0)));
-        m.insert("crossing_relative_permeability".into(), opt(e.crossing.map(|c| c.1)));
+        m.insert(
+            "crossing_relative_permeability".into(),
+            opt(e.crossing.map(|c| c.1)),
+        );
         m.insert("steps_total".into(), json!(stats.steps));
         if let Some(h) = s.slit_height {
             m.insert("slit_height_cells".into(), json!(h));
         }
         if let Some(c) = &s.sample_case {
-            m.insert("sample_structure_case".into(), json!(c.display().to_string()));
+            m.insert(
+                "sample_structure_case".into(),
+                json!(c.display().to_string()),
+            );
         }
         for (k, v) in [
             ("connate_water_saturation", e.connate_water),
@@ -1381,7 +1460,12 @@ mod tests {
             ..Point::default()
         };
         let e = endpoints(
-            &[pt(0.2, 0.0, 0.6), pt(0.4, 0.02, 0.3), pt(0.6, 0.2, 0.1), pt(0.8, 0.5, 0.0)],
+            &[
+                pt(0.2, 0.0, 0.6),
+                pt(0.4, 0.02, 0.3),
+                pt(0.6, 0.2, 0.1),
+                pt(0.8, 0.5, 0.0),
+            ],
             0.01,
         );
         assert!((e.connate_water.unwrap() - 0.3).abs() < 1e-12);

@@ -497,8 +497,19 @@ fn first_and_last() -> Vec<String> {
 
 impl SandRelperm {
     /// The `relative_permeability` case of structure `which` of the run in `out`.
-    fn case_text(&self, out: &std::path::Path, which: &str, dx: f64, fluid: &BrineSection) -> String {
-        let list = |v: &[f64]| v.iter().map(|x| format!("{x:?}")).collect::<Vec<_>>().join(", ");
+    fn case_text(
+        &self,
+        out: &std::path::Path,
+        which: &str,
+        dx: f64,
+        fluid: &BrineSection,
+    ) -> String {
+        let list = |v: &[f64]| {
+            v.iter()
+                .map(|x| format!("{x:?}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
         let mut t = format!(
             "# The relative permeability of structure \"{which}\" of the sand-production run in\n\
              # this folder's parent (docs/relative_permeability.md).\n\
@@ -633,7 +644,8 @@ pub const DEFAULT_BOND_MODULUS: f64 = 1e9;
 const POROSITY_ESTIMATE: f64 = 0.4;
 /// Peak pore velocity over the mean pore velocity in a random packing.
 const PEAK_FACTOR: f64 = 3.0;
-/// Bonds per grain assumed for the bonds' stable-step estimate before bonding.
+/// Bonds of the most bonded grain, assumed for the bonds' stable-step estimate before
+/// bonding.
 const BONDS_PER_GRAIN: f64 = 8.0;
 /// Particle-steps per second assumed for the run-time estimates (2 threads; the sand
 /// bench measured 4.3·10⁶ in the injection, docs/performance.md).
@@ -668,7 +680,7 @@ pub struct SandSetup {
     /// The loose box's length along x (m), from the outlet plane upstream.
     pub loose_length: f64,
     /// DEM sub-steps per lattice step (an estimate until the bonds are made; the run
-    /// takes more if the bonds need a smaller step).
+    /// takes what the bonds it made allow).
     pub substeps: u32,
     /// Rayleigh step of the smallest grain (s).
     pub rayleigh_dt: f64,
@@ -881,9 +893,22 @@ impl SandProductionCase {
         let m = g.material();
         let rayleigh_dt = dem::rayleigh_time_step(g.radius_min, &m);
         let bp = self.bond_params();
-        let m_min = m.density * 4.0 / 3.0 * PI * g.radius_min.powi(3);
-        let k_max = bp.modulus * bp.area(g.radius_max, g.radius_max) / (2.0 * g.radius_max);
-        let bond_dt = 0.2 * (m_min / (BONDS_PER_GRAIN * k_max)).sqrt();
+        // The bonds' step before they are made: a grain with BONDS_PER_GRAIN bonds of
+        // the stiffest lone-pair mode among the extreme radii (the run computes it from
+        // the bonds it made: DemSystem::bond_time_step).
+        let pair = |r1: f64, r2: f64| {
+            let mass = |r: f64| m.density * 4.0 / 3.0 * PI * r.powi(3);
+            let (m1, m2) = (mass(r1), mass(r2));
+            let springs = dem::bond_springs(&bp, r1, r2, m1, m2, m.restitution);
+            // r²/I = 2.5/m for a solid sphere.
+            dem::bond_modes(springs, 1.0 / m1 + 1.0 / m2, 2.5 / m1 + 2.5 / m2)
+        };
+        let (lo, hi) = (g.radius_min, g.radius_max);
+        let (w2, zeta) = [(lo, lo), (lo, hi), (hi, hi)]
+            .map(|(a, b)| pair(a, b))
+            .into_iter()
+            .fold((0.0f64, 0.0f64), |(w, z), (w2, z2)| (w.max(w2), z.max(z2)));
+        let bond_dt = dem::BOND_STEP_SAFETY * dem::critical_step(BONDS_PER_GRAIN * w2, zeta);
         let dem_dt = (c.dt_fraction * rayleigh_dt).min(bond_dt);
         let substeps = match self.coupling.substeps {
             Some(n) => n,
@@ -891,6 +916,18 @@ impl SandProductionCase {
         };
         self.coupling
             .check_substeps(ctx, substeps, units.dt, rayleigh_dt)?;
+        let bond_critical = bond_dt / dem::BOND_STEP_SAFETY;
+        if units.dt / substeps as f64 > bond_critical {
+            return Err(ctx.invalid(
+                "coupling.substeps",
+                substeps.to_string(),
+                format!(
+                    "gives a DEM step of {:.3e} s above the bonds' critical step {bond_critical:.3e} s (estimated for a grain of {BONDS_PER_GRAIN} bonds); use at least {} or leave it out",
+                    units.dt / substeps as f64,
+                    CoupledSystem::substeps_for(units.dt, bond_critical, 1.0)
+                ),
+            ));
+        }
         // Overlap at the confining stress: a contact carries ≈ σ (2r)² (Hertz, R* = r/2).
         let r = self.mean_radius();
         let e_star = m.young / (2.0 * (1.0 - m.poisson * m.poisson));
@@ -1087,9 +1124,7 @@ impl Kind for SandProductionCase {
         let substeps = match self.coupling.substeps {
             _ if held => 1,
             Some(n) => n,
-            None => s
-                .substeps
-                .max(CoupledSystem::substeps_for(s.units.dt, limit, 1.0)),
+            None => CoupledSystem::substeps_for(s.units.dt, limit, 1.0),
         };
         let dem_dt = s.units.dt / substeps as f64;
         dem.params.dt = dem_dt;
@@ -2092,11 +2127,18 @@ impl SandModel {
         std::fs::create_dir_all(&root).map_err(|e| crate::output::io_err(&root, e))?;
         let dir = std::path::absolute(out.path()).unwrap_or_else(|_| out.path().to_path_buf());
         for which in &r.structures {
-            let text = r.case_text(&dir, which, r.dx.unwrap_or(self.case.lattice.dx), &self.case.fluid);
+            let text = r.case_text(
+                &dir,
+                which,
+                r.dx.unwrap_or(self.case.lattice.dx),
+                &self.case.fluid,
+            );
             let path = root.join(format!("{which}.toml"));
             crate::output::write_atomic(&path, text.as_bytes())?;
             let case = crate::Case::load(&path).map_err(|e| {
-                RunError::State(format!("the relative permeability of structure {which}: {e}"))
+                RunError::State(format!(
+                    "the relative permeability of structure {which}: {e}"
+                ))
             })?;
             let opts = crate::driver::RunOptions {
                 threads: self.pool.as_ref().map(|p| p.current_num_threads()),
@@ -2139,7 +2181,10 @@ impl SandModel {
                     results.set_group_attr(&group, k, v)?;
                 }
             }
-            m.insert(format!("relative_permeability_{which}"), Value::Object(entry));
+            m.insert(
+                format!("relative_permeability_{which}"),
+                Value::Object(entry),
+            );
         }
         Ok(m)
     }

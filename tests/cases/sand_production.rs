@@ -177,6 +177,21 @@ fn bad_sand_cases_are_refused_naming_the_key_and_the_fix() {
         e.contains("coupling.substeps") && e.contains("Rayleigh"),
         "{e}"
     );
+    // Enough sub-steps for the Rayleigh step, not for bonds ten times as stiff (their
+    // critical step, estimated, 1.1e-7 s; the lattice step 1.04e-4 s).
+    let e = error_of(&with(
+        "\n[coupling]\nsubsteps = 500\n",
+        &[(
+            "tensile_strength = 5e5",
+            "tensile_strength = 5e5\nmodulus = 1e10",
+        )],
+    ));
+    assert!(
+        e.contains("coupling.substeps = 500")
+            && e.contains("bonds' critical step")
+            && e.contains("use at least"),
+        "{e}"
+    );
     // Grains too soft for the confining stress.
     let e = error_of(&with("\n[grains]\nyoung = 1e8\n", &[]));
     assert!(e.contains("grains.young") && e.contains("overlap"), "{e}");

@@ -222,7 +222,12 @@ fn the_in_run_network_and_permeability_equal_the_offline_ones() {
     // summary and the results, and what `lbdem run` of the written case gives.
     for which in ["first", "last"] {
         let entry = &s[&format!("relative_permeability_{which}")];
-        let krw: Vec<f64> = entry["k_rw"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+        let krw: Vec<f64> = entry["k_rw"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
         assert_eq!(krw.len(), 1, "{which}: {entry:?}");
         assert!(krw[0].is_finite(), "{which}: {entry:?}");
         let stored: Vec<f64> = hdf5::File::open(&results)

@@ -46,29 +46,57 @@ max_steps = 60000
     assert_eq!(h, 40.0);
     let k_abs = s["absolute_permeability_lattice"].as_f64().unwrap();
     let exact = h * h / 12.0 * h / (h + 2.0);
-    eprintln!("k_abs {k_abs:.4} against H³/(12 (H + 2)) = {exact:.4}: {:+.3}%", 100.0 * (k_abs / exact - 1.0));
-    assert!((k_abs / exact - 1.0).abs() < 0.005, "k_abs {k_abs} vs {exact}");
-    let (sw, krw, kro) = (array(&s, "water_saturation"), array(&s, "k_rw"), array(&s, "k_ro"));
+    eprintln!(
+        "k_abs {k_abs:.4} against H³/(12 (H + 2)) = {exact:.4}: {:+.3}%",
+        100.0 * (k_abs / exact - 1.0)
+    );
+    assert!(
+        (k_abs / exact - 1.0).abs() < 0.005,
+        "k_abs {k_abs} vs {exact}"
+    );
+    let (sw, krw, kro) = (
+        array(&s, "water_saturation"),
+        array(&s, "k_rw"),
+        array(&s, "k_ro"),
+    );
     assert_eq!(sw.len(), 3);
     for (i, &target) in [0.3, 0.5, 0.7].iter().enumerate() {
-        assert_eq!(s["converged"][i], true, "saturation {target} did not settle");
+        assert_eq!(
+            s["converged"][i], true,
+            "saturation {target} did not settle"
+        );
         let w = sw[i];
         let sb = 1.0 - w;
-        let (ew, eo) = (w * w * (3.0 - w) / 2.0, sb.powi(3) + 1.5 * sb * (1.0 - sb * sb));
+        let (ew, eo) = (
+            w * w * (3.0 - w) / 2.0,
+            sb.powi(3) + 1.5 * sb * (1.0 - sb * sb),
+        );
         eprintln!(
             "S_w {w:.4} (asked {target}): k_rw {:.4} (exact {ew:.4}), k_ro {:.4} (exact {eo:.4})",
             krw[i], kro[i]
         );
         assert!((w - target).abs() < 0.03, "S_w {w} for {target}");
-        assert!((krw[i] - ew).abs() < 0.02 + 0.05 * ew, "k_rw {} vs {ew}", krw[i]);
-        assert!((kro[i] - eo).abs() < 0.02 + 0.05 * eo, "k_ro {} vs {eo}", kro[i]);
+        assert!(
+            (krw[i] - ew).abs() < 0.02 + 0.05 * ew,
+            "k_rw {} vs {ew}",
+            krw[i]
+        );
+        assert!(
+            (kro[i] - eo).abs() < 0.02 + 0.05 * eo,
+            "k_ro {} vs {eo}",
+            kro[i]
+        );
     }
     // The exact curves cross where S_w²(3 − S_w) = 1 (k_rw = k_ro = ½): S_w = 0.6527
     // (bisection); the kind interpolates linearly between its points.
     let (mut lo, mut hi) = (0.5f64, 0.8f64);
     for _ in 0..60 {
         let mid = 0.5 * (lo + hi);
-        if mid * mid * (3.0 - mid) < 1.0 { lo = mid } else { hi = mid }
+        if mid * mid * (3.0 - mid) < 1.0 {
+            lo = mid
+        } else {
+            hi = mid
+        }
     }
     let c = s["crossing_saturation"].as_f64().expect("a crossing");
     eprintln!("crossing S_w {c:.4} (exact {lo:.4})");
@@ -105,16 +133,31 @@ max_steps = 4000
     .unwrap();
     let out = dir.path().join("out");
     let s = crate::run_in(&case, &out, 2);
-    let (sw, krw, kro) = (array(&s, "water_saturation"), array(&s, "k_rw"), array(&s, "k_ro"));
+    let (sw, krw, kro) = (
+        array(&s, "water_saturation"),
+        array(&s, "k_rw"),
+        array(&s, "k_ro"),
+    );
     eprintln!("S_w {sw:?}\nk_rw {krw:?}\nk_ro {kro:?}\n{s:?}");
     assert_eq!(sw.len(), 2);
     for i in 0..2 {
         assert!(krw[i] >= 0.0 && krw[i] <= 1.0 && kro[i] >= 0.0 && kro[i] <= 1.0);
-        assert!(krw[i] + kro[i] < 1.0, "sum {} at S_w {}", krw[i] + kro[i], sw[i]);
+        assert!(
+            krw[i] + kro[i] < 1.0,
+            "sum {} at S_w {}",
+            krw[i] + kro[i],
+            sw[i]
+        );
     }
     assert!(sw[1] > sw[0] && krw[1] > krw[0] && kro[1] < kro[0]);
     let table = std::fs::read_to_string(out.join("relative_permeability.csv")).unwrap();
     assert_eq!(table.lines().count(), 3, "{table}");
-    let second: Vec<f64> = table.lines().nth(2).unwrap().split(',').map(|v| v.parse().unwrap()).collect();
+    let second: Vec<f64> = table
+        .lines()
+        .nth(2)
+        .unwrap()
+        .split(',')
+        .map(|v| v.parse().unwrap())
+        .collect();
     assert_eq!((second[1], second[2], second[3]), (sw[1], krw[1], kro[1]));
 }

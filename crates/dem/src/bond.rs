@@ -50,6 +50,67 @@ impl BondParams {
     }
 }
 
+/// The fraction of the critical step that [`DemSystem::bond_time_step`] takes
+/// (docs/dem.md, "The bonds' time step").
+pub const BOND_STEP_SAFETY: Real = 0.5;
+
+/// The springs and dashpots of a bond between spheres of radii `r1`, `r2` whose pair
+/// restitution is `e`: `(k_n, k_s, c_n, c_s)` with `k_n = E_b S_c / (r₁ + r₂)`,
+/// `k_s = k_n / ratio` and `c = 2β √(m* k)`, β from `e`.
+pub fn bond_springs(
+    params: &BondParams,
+    r1: Real,
+    r2: Real,
+    m1: Real,
+    m2: Real,
+    e: Real,
+) -> [Real; 4] {
+    let kn = params.modulus * params.area(r1, r2) / (r1 + r2);
+    let ks = kn / params.stiffness_ratio;
+    let m_star = m1 * m2 / (m1 + m2);
+    let beta = crate::forces::damping_ratio(e);
+    [
+        kn,
+        ks,
+        2.0 * beta * (m_star * kn).sqrt(),
+        2.0 * beta * (m_star * ks).sqrt(),
+    ]
+}
+
+/// The modes of one bond as if it were alone: `(ω², ζ)` of its stiffest mode bound and
+/// the larger damping ratio of its two modes. The bond's springs act on the relative
+/// displacement of the contact point; over the pair's masses its mobility is
+/// `a = 1/m₁ + 1/m₂` along the normal and `a + b` across it, `b = r₁²/I₁ + r₂²/I₂` (the
+/// spheres' rotation moves the contact point sideways). So the normal mode has
+/// `ω² = k_n a`, the shear–rotation mode `ω² = k_s (a + b)` — for two equal solid
+/// spheres at the default ratio 2.5, `2.8 k_n / m`, stiffer than the normal one — and the
+/// damping ratios are `c √mobility / (2 √k)`. `a` and `b` are 0 for a fixed sphere.
+pub fn bond_modes(springs: [Real; 4], a: Real, b: Real) -> (Real, Real) {
+    let [kn, ks, cn, cs] = springs;
+    let zeta = |k: Real, c: Real, mobility: Real| {
+        if k > 0.0 {
+            0.5 * c * (mobility / k).sqrt()
+        } else {
+            0.0
+        }
+    };
+    (
+        (kn * a).max(ks * (a + b)),
+        zeta(kn, cn, a).max(zeta(ks, cs, a + b)),
+    )
+}
+
+/// The largest stable step of the system's integrator (velocity Verlet, the dashpots
+/// on the half-step velocity) for an oscillator of squared frequency `omega2` and
+/// damping ratio `zeta`: `2 (√(1 + ζ²) − ζ) / ω` (infinite for `omega2 = 0`).
+pub fn critical_step(omega2: Real, zeta: Real) -> Real {
+    if omega2 > 0.0 {
+        2.0 * ((1.0 + zeta * zeta).sqrt() - zeta) / omega2.sqrt()
+    } else {
+        Real::INFINITY
+    }
+}
+
 /// One bond between two particles (by id).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Bond {
@@ -131,16 +192,13 @@ impl DemSystem {
             let (ri, rj) = (p.radius[i], p.radius[j]);
             if d <= ri + rj + gap && !existing.contains(&key(p.id[i], p.id[j])) {
                 let area = params.area(ri, rj);
-                let kn = params.modulus * area / (ri + rj);
-                let ks = kn / params.stiffness_ratio;
-                let m_star = p.mass[i] * p.mass[j] / (p.mass[i] + p.mass[j]);
                 let e = self.pair_table
                     [p.material[i] as usize * self.materials.len() + p.material[j] as usize]
                     .restitution;
-                let beta = crate::forces::damping_ratio(e);
+                let [kn, ks, cn, cs] = bond_springs(params, ri, rj, p.mass[i], p.mass[j], e);
                 self.bonds.push(Bond {
-                    normal_damping: 2.0 * beta * (m_star * kn).sqrt(),
-                    shear_damping: 2.0 * beta * (m_star * ks).sqrt(),
+                    normal_damping: cn,
+                    shear_damping: cs,
                     i: p.id[i],
                     j: p.id[j],
                     rest_length: d,

@@ -23,7 +23,10 @@ mod state;
 mod system;
 mod wall;
 
-pub use bond::{Bond, BondParams, BreakMode, BreakRecord};
+pub use bond::{
+    BOND_STEP_SAFETY, Bond, BondParams, BreakMode, BreakRecord, bond_modes, bond_springs,
+    critical_step,
+};
 pub use error::DemError;
 pub use forces::{ContactRecord, Touching};
 pub use fragments::Fragments;

@@ -205,23 +205,43 @@ impl DemSystem {
         self.particles.rayleigh_time_step(&self.materials)
     }
 
-    /// Largest stable step for the intact bonds (s): `0.2 √(m_i / Σ_bonds k)` over the
-    /// particles, the linear springs' explicit-integration limit with a safety factor
-    /// (a bond of modulus E_b is as stiff as a Hertz contact at a large overlap, so it can
-    /// need a smaller step than the Rayleigh one). Infinite without bonds.
-    pub fn bond_time_step(&self) -> Real {
-        let mut k = vec![0.0; self.particles.len()];
+    /// The critical step of the intact bonds (s): `2 (√(1 + ζ²) − ζ) / ω` with `ω²`
+    /// bounded by Gershgorin's theorem over the bonds' lone-pair modes
+    /// ([`crate::bond::bond_modes`]: `ω² ≤ max_i Σ_{bonds of i} λ_b`, an upper bound on
+    /// the bonded system's highest frequency, exact for a lone pair) and `ζ` the largest
+    /// damping ratio of a bond's mode. Infinite without bonds. Contacts are left to the
+    /// Rayleigh step.
+    pub fn bond_critical_step(&self) -> Real {
+        let p = &self.particles;
+        let mobility = |i: usize| {
+            if p.fixed[i] {
+                (0.0, 0.0)
+            } else {
+                (1.0 / p.mass[i], p.radius[i] * p.radius[i] / p.inertia[i])
+            }
+        };
+        let mut load = vec![0.0; p.len()];
+        let mut zeta: Real = 0.0;
         for b in self.bonds.iter().filter(|b| b.intact) {
-            if let (Some(i), Some(j)) = (self.particles.index_of(b.i), self.particles.index_of(b.j))
-            {
-                k[i] += b.kn.max(b.ks);
-                k[j] += b.kn.max(b.ks);
+            if let (Some(i), Some(j)) = (p.index_of(b.i), p.index_of(b.j)) {
+                let ((ai, bi), (aj, bj)) = (mobility(i), mobility(j));
+                let (lambda, z) = crate::bond::bond_modes(
+                    [b.kn, b.ks, b.normal_damping, b.shear_damping],
+                    ai + aj,
+                    bi + bj,
+                );
+                load[i] += lambda;
+                load[j] += lambda;
+                zeta = zeta.max(z);
             }
         }
-        (0..k.len())
-            .filter(|&i| k[i] > 0.0)
-            .map(|i| 0.2 * (self.particles.mass[i] / k[i]).sqrt())
-            .fold(Real::INFINITY, Real::min)
+        crate::bond::critical_step(load.into_iter().fold(0.0, Real::max), zeta)
+    }
+
+    /// The step the bonds allow (s): [`crate::bond::BOND_STEP_SAFETY`] ×
+    /// [`DemSystem::bond_critical_step`]. Infinite without bonds.
+    pub fn bond_time_step(&self) -> Real {
+        crate::bond::BOND_STEP_SAFETY * self.bond_critical_step()
     }
 
     /// The neighbour list (for statistics).

@@ -326,6 +326,87 @@ fn bonded_pair(sigma: Real) -> DemSystem {
     sys
 }
 
+/// A free bonded pair of equal spheres (restitution `e`) at `fraction` × the critical
+/// step its lone-pair analysis gives, set moving sideways and apart: the largest
+/// distance of sphere 1's contact point from where it was bonded, over `steps`, in units
+/// of the initial relative speed over the shear mode's frequency (the amplitude the
+/// motion starts with), or infinity once that passes 10⁶.
+fn bonded_pair_amplitude(e: Real, fraction: Real, steps: usize) -> Real {
+    let m = material(1e8, 0.3, 2650.0, e, 0.45);
+    let r = 5e-4;
+    let mut p = Particles::new();
+    p.add(Vec3::zeros(), r, m.density, 0);
+    p.add(Vec3::new(2.0 * r, 0.0, 0.0), r, m.density, 0);
+    let mut sys = DemSystem::new(
+        p,
+        vec![m],
+        vec![],
+        DemParams {
+            dt: 1e-9,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    // Stiff, unbreakable bonds: their step is far below the Rayleigh one.
+    let mut bp = BondParams::new(1e30, 1e10);
+    bp.stiffness_ratio = 2.5;
+    assert_eq!(sys.bond_touching(&bp, 1e-9), 1);
+    // The analysis by hand: normal mode ω² = k_n (2/m), shear–rotation mode
+    // ω² = k_s (2/m + 2 r²/I) = 7 k_s / m = 2.8 k_n / m, damping ratio β √(7/2).
+    let mass = sys.particles.mass[0];
+    let kn = bp.modulus * std::f64::consts::PI * r * r / (2.0 * r);
+    let w2 = 2.8 * kn / mass;
+    let beta = {
+        let l = e.ln();
+        -l / (std::f64::consts::PI.powi(2) + l * l).sqrt()
+    };
+    let zeta = beta * 3.5f64.sqrt();
+    let by_hand = 2.0 * ((1.0 + zeta * zeta).sqrt() - zeta) / w2.sqrt();
+    let critical = sys.bond_critical_step();
+    assert!(
+        (critical / by_hand - 1.0).abs() < 1e-12,
+        "critical step {critical:e} s against {by_hand:e} s by hand"
+    );
+    assert_eq!(sys.bond_time_step(), dem::BOND_STEP_SAFETY * critical);
+    sys.params.dt = fraction * critical;
+    let v = 1e-4;
+    sys.particles.velocity[1] = Vec3::new(0.3 * v, v, 0.0);
+    sys.particles.velocity[0] = -sys.particles.velocity[1];
+    let scale = v / w2.sqrt();
+    let start = sys.particles.position[1] - Vec3::new(r, 0.0, 0.0);
+    let mut most: Real = 0.0;
+    for _ in 0..steps {
+        sys.step();
+        let n = (sys.particles.position[1] - sys.particles.position[0]).normalize();
+        let contact = sys.particles.position[1] - n * r;
+        let d = (contact - start).norm() / scale;
+        if !(d < 1e6) {
+            return Real::INFINITY;
+        }
+        most = most.max(d);
+    }
+    most
+}
+
+#[test]
+fn a_bonded_pair_is_stable_just_below_its_critical_step_and_unstable_just_above() {
+    for e in [1.0, 0.5] {
+        let below = bonded_pair_amplitude(e, 0.98, 4000);
+        let above = bonded_pair_amplitude(e, 1.02, 4000);
+        eprintln!(
+            "e = {e}: amplitude at 0.98 × the critical step {below:.3}, at 1.02 × {above:.3e}"
+        );
+        assert!(
+            below < 20.0,
+            "e = {e}: unstable below the critical step ({below})"
+        );
+        assert!(
+            above.is_infinite(),
+            "e = {e}: stable above the critical step ({above})"
+        );
+    }
+}
+
 #[test]
 fn a_bond_breaks_in_tension_and_in_shear_at_its_strength() {
     let sigma = 1e6;

@@ -437,7 +437,10 @@ fn an_exported_state_continues_bit_for_bit() {
         a.step();
         b.step();
     }
-    assert!(a.export_state() == b.export_state(), "the restored lattice diverged");
+    assert!(
+        a.export_state() == b.export_state(),
+        "the restored lattice diverged"
+    );
 }
 
 /// The vector path gives the scalar path's state bit for bit: every instruction set
@@ -476,7 +479,10 @@ fn every_instruction_set_gives_the_same_state() {
         let reference = run(Isa::Baseline);
         for isa in [Isa::Avx2, Isa::Avx512] {
             if isa.is_supported() {
-                assert!(run(isa) == reference, "{forcing:?}: {isa:?} differs from the baseline");
+                assert!(
+                    run(isa) == reference,
+                    "{forcing:?}: {isa:?} differs from the baseline"
+                );
             }
         }
     }
@@ -489,7 +495,13 @@ fn coexistence(tau: f64, g: f64, start: (f64, f64), steps: u64) -> (f64, f64) {
     coexistence_with(Forcing::VelocityShift, tau, g, start, steps)
 }
 
-fn coexistence_with(forcing: Forcing, tau: f64, g: f64, start: (f64, f64), steps: u64) -> (f64, f64) {
+fn coexistence_with(
+    forcing: Forcing,
+    tau: f64,
+    g: f64,
+    start: (f64, f64),
+    steps: u64,
+) -> (f64, f64) {
     let n = 64;
     let p = TwoComponentParams {
         tau: [tau, tau],
@@ -499,7 +511,11 @@ fn coexistence_with(forcing: Forcing, tau: f64, g: f64, start: (f64, f64), steps
         forcing,
     };
     let mut sim = TwoComponent::new([n, 1, 1], vec![false; n], p, |i| {
-        if (16..48).contains(&i) { [start.0, start.1] } else { [start.1, start.0] }
+        if (16..48).contains(&i) {
+            [start.0, start.1]
+        } else {
+            [start.1, start.0]
+        }
     });
     for _ in 0..steps {
         sim.step();
@@ -552,7 +568,16 @@ fn surface_tension(tau: f64, g: f64, (hi, lo): (f64, f64), steps: u64) -> (f64, 
 #[test]
 #[ignore]
 fn surface_tension_against_tau_and_g() {
-    for (tau, g) in [(1.0, 0.9), (0.7, 0.9), (0.8, 0.9), (1.3, 0.9), (1.6, 0.9), (1.0, 0.8), (1.0, 1.0), (1.0, 1.2)] {
+    for (tau, g) in [
+        (1.0, 0.9),
+        (0.7, 0.9),
+        (0.8, 0.9),
+        (1.3, 0.9),
+        (1.6, 0.9),
+        (1.0, 0.8),
+        (1.0, 1.0),
+        (1.0, 1.2),
+    ] {
         let (hi, lo) = coexistence(tau, g, (HI, LO), 20_000);
         let (sigma, r2) = surface_tension(tau, g, (hi, lo), 4000);
         eprintln!(

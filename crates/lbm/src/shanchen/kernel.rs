@@ -168,7 +168,11 @@ pub(super) struct Sweep<'a> {
 fn ratio<const N: usize>(num: Lanes<N>, den: Lanes<N>) -> Lanes<N> {
     let mut r = [0.0; N];
     for l in 0..N {
-        r[l] = if den.0[l] > 0.0 { num.0[l] / den.0[l] } else { 0.0 };
+        r[l] = if den.0[l] > 0.0 {
+            num.0[l] / den.0[l]
+        } else {
+            0.0
+        };
     }
     Lanes(r)
 }
@@ -257,7 +261,10 @@ fn collide<const N: usize>(
     } else {
         // Velocity shift (Eqs. 15–16).
         // One division each (0 where the divisor is not positive).
-        let inv_weight = ratio(L::<N>::splat(1.0), rho[0] * k.omega[0] + rho[1] * k.omega[1]);
+        let inv_weight = ratio(
+            L::<N>::splat(1.0),
+            rho[0] * k.omega[0] + rho[1] * k.omega[1],
+        );
         let shift = [0, 1].map(|s| ratio(L::<N>::splat(k.tau[s]), rho[s]));
         for d in 0..3 {
             let common = (j[0][d] * k.omega[0] + j[1][d] * k.omega[1]) * inv_weight;
@@ -466,12 +473,17 @@ impl<'a, const N: usize> Specials<'a, N> {
                 let idx = sp.idx as usize;
                 for c in 0..2 {
                     for a in 0..Q {
-                        let at = if s.swapped { OPP[a] * n + nbr[OPP[a]] } else { a * n + idx };
+                        let at = if s.swapped {
+                            OPP[a] * n + nbr[OPP[a]]
+                        } else {
+                            a * n + idx
+                        };
                         f.0[c][a].0[l] = *p.f[c].add(at);
                     }
                     rho[c].0[l] = *p.rho[c].add(idx);
                     for q in 0..9 {
-                        d[c][q].0[l] = *p.rho[c].add(nbr[2 * q + 1]) - *p.rho[c].add(nbr[2 * q + 2]);
+                        d[c][q].0[l] =
+                            *p.rho[c].add(nbr[2 * q + 1]) - *p.rho[c].add(nbr[2 * q + 2]);
                     }
                 }
                 for k in 0..3 {
@@ -681,14 +693,26 @@ unsafe fn slab_avx512(s: &Sweep<'_>, z0: usize, z1: usize) {
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn densities_avx2(plan: &Plan, f: [*const Real; 2], out: [*mut Real; 2], z: usize, swapped: bool) {
+unsafe fn densities_avx2(
+    plan: &Plan,
+    f: [*const Real; 2],
+    out: [*mut Real; 2],
+    z: usize,
+    swapped: bool,
+) {
     // SAFETY: forwarded.
     unsafe { densities_plane::<4>(plan, f, out, z, swapped) }
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx2,fma")]
-unsafe fn densities_avx512(plan: &Plan, f: [*const Real; 2], out: [*mut Real; 2], z: usize, swapped: bool) {
+unsafe fn densities_avx512(
+    plan: &Plan,
+    f: [*const Real; 2],
+    out: [*mut Real; 2],
+    z: usize,
+    swapped: bool,
+) {
     // SAFETY: forwarded.
     unsafe { densities_plane::<8>(plan, f, out, z, swapped) }
 }

@@ -172,7 +172,11 @@ impl TwoComponent {
                     .enumerate()
                     .for_each(|(q, dir)| {
                         for (i, v) in dir.iter_mut().enumerate() {
-                            *v = if i >= n || solid[i] { 0.0 } else { feq(q, density(i)[s], [0.0; 3]) };
+                            *v = if i >= n || solid[i] {
+                                0.0
+                            } else {
+                                feq(q, density(i)[s], [0.0; 3])
+                            };
                         }
                     });
             }
@@ -193,7 +197,10 @@ impl TwoComponent {
     /// # Panics
     /// If the processor lacks it.
     pub fn with_isa(mut self, isa: Isa) -> Self {
-        assert!(isa.is_supported(), "instruction set {isa:?} not supported here");
+        assert!(
+            isa.is_supported(),
+            "instruction set {isa:?} not supported here"
+        );
         self.isa = isa;
         self
     }
@@ -345,7 +352,11 @@ impl TwoComponent {
         let (mut other, mut wall) = ([[0.0; 3]; 2], [0.0; 3]);
         for q in 1..Q {
             let j = Self::neighbour(self.dims, i, C[q]);
-            let (a, b, s) = (self.rho[0][j], self.rho[1][j], if self.solid[j] { 1.0 } else { 0.0 });
+            let (a, b, s) = (
+                self.rho[0][j],
+                self.rho[1][j],
+                if self.solid[j] { 1.0 } else { 0.0 },
+            );
             for d in 0..3 {
                 let e = WC[q][d];
                 other[0][d] += e * a;
