@@ -46,6 +46,7 @@ impl NeighborList {
         position
             .par_iter()
             .zip(&self.reference)
+            .with_min_len(crate::integrate::LIGHT_MIN_LEN)
             .any(|(x, r)| (x - r).norm_squared() > limit)
     }
 
