@@ -1714,16 +1714,25 @@ impl SandModel {
 
     /// Mass flux (kg/s) through lattice plane `x`.
     fn plane_flux(&self, x: usize) -> f64 {
+        use rayon::prelude::*;
         let solver = &self.sys.lbm;
         let [nx, ny, nz] = solver.geometry().dims();
-        let mut j = 0.0;
-        for z in 0..nz {
+        // Each line of z is summed alone (each node's populations are 19 cache misses:
+        // the plane is strided), then the lines in order: the same for any thread count.
+        let line = |z: usize| {
+            let mut j = 0.0;
             for y in 0..ny {
-                let i = x + nx * (y + ny * z);
-                let (rho, u) = solver.moments(i);
+                let (rho, u) = solver.moments(x + nx * (y + ny * z));
                 j += rho * u[0];
             }
-        }
+            j
+        };
+        let lines = || (0..nz).into_par_iter().map(line).collect::<Vec<f64>>();
+        let lines = match &self.pool {
+            Some(pool) => pool.install(lines),
+            None => lines(),
+        };
+        let j: f64 = lines.iter().sum();
         let un = &self.setup.units;
         j * un.rho * un.dx * un.dx * un.dx / un.dt
     }
