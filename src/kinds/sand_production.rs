@@ -1439,6 +1439,9 @@ impl SandProductionCase {
             }
             if k == 1 {
                 bonds = sys.bond_touching(&self.bond_params(), gap);
+                // The bonded sample settles at a step the bonds allow too (stiff bonds
+                // would blow up at the compaction's fraction of the Rayleigh step).
+                sys.params.dt = sys.params.dt.min(sys.bond_time_step());
             }
             if interrupted {
                 continue;

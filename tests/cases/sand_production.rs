@@ -140,6 +140,30 @@ fn a_tiny_run_keeps_its_mass_and_loses_grains_only_through_the_hole() {
     assert_eq!(*m.last().unwrap(), produced);
 }
 
+/// Bonds ten times as stiff as the default (E_b = 10 GPa): their critical step, 1.1e-7 s,
+/// is below the compaction's 0.2 of the Rayleigh step (2.5e-7 s), so the bonded sample
+/// settles at the bonds' step and the injection takes its sub-steps from them (before,
+/// the bonded settling blew up and the run stopped at lattice step 11).
+#[test]
+fn stiff_bonds_prepare_and_inject_at_the_step_they_allow() {
+    let _io = crate::io_lock();
+    let text = with(
+        "",
+        &[
+            ("tensile_strength = 5e5", "tensile_strength = 5e5\nmodulus = 1e10"),
+            ("duration = 0.004", "duration = 0.001"),
+        ],
+    );
+    let case = Case::parse(&text, None).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let s = crate::run_in(&case, &dir.path().join("out"), 2);
+    assert_eq!(s["preparation_bonded_settled"], true, "{s:#?}");
+    // Half the critical step of the bonds made: more sub-steps than TINY's ~500.
+    let substeps = s["substeps"].as_u64().unwrap();
+    assert!(substeps > 1000, "{substeps} sub-steps");
+    assert_eq!(s["interrupted"], false);
+}
+
 #[test]
 fn bad_sand_cases_are_refused_naming_the_key_and_the_fix() {
     // The sample does not fit in the domain.
