@@ -150,7 +150,10 @@ fn stiff_bonds_prepare_and_inject_at_the_step_they_allow() {
     let text = with(
         "",
         &[
-            ("tensile_strength = 5e5", "tensile_strength = 5e5\nmodulus = 1e10"),
+            (
+                "tensile_strength = 5e5",
+                "tensile_strength = 5e5\nmodulus = 1e10",
+            ),
             ("duration = 0.004", "duration = 0.001"),
         ],
     );
