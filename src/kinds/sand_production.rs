@@ -908,7 +908,8 @@ impl SandProductionCase {
             .map(|(a, b)| pair(a, b))
             .into_iter()
             .fold((0.0f64, 0.0f64), |(w, z), (w2, z2)| (w.max(w2), z.max(z2)));
-        let bond_dt = dem::BOND_STEP_SAFETY * dem::critical_step(BONDS_PER_GRAIN * w2, zeta);
+        let bond_critical = dem::critical_step(BONDS_PER_GRAIN * w2, zeta);
+        let bond_dt = dem::BOND_STEP_SAFETY * bond_critical;
         let dem_dt = (c.dt_fraction * rayleigh_dt).min(bond_dt);
         let substeps = match self.coupling.substeps {
             Some(n) => n,
@@ -916,7 +917,6 @@ impl SandProductionCase {
         };
         self.coupling
             .check_substeps(ctx, substeps, units.dt, rayleigh_dt)?;
-        let bond_critical = bond_dt / dem::BOND_STEP_SAFETY;
         if units.dt / substeps as f64 > bond_critical {
             return Err(ctx.invalid(
                 "coupling.substeps",
