@@ -20,6 +20,8 @@ mod psm;
 pub mod shanchen;
 mod solver;
 mod streaming;
+#[doc(hidden)]
+pub mod testing;
 
 pub use collision::{Collision, Rates};
 pub use error::LbmError;

@@ -37,7 +37,7 @@ pub struct PlaneCells {
 }
 
 impl PlaneCells {
-    fn new(dims: [usize; 3], z: usize) -> Self {
+    pub(crate) fn new(dims: [usize; 3], z: usize) -> Self {
         let [nx, ny, _] = dims;
         let first = z * nx * ny;
         Self {
@@ -297,94 +297,5 @@ impl SolidCells {
     /// ([`PlaneCells::exchange`]), in node order; empty until a step.
     pub fn exchange(&self) -> impl Iterator<Item = [Real; 3]> + '_ {
         self.planes.iter().flat_map(|p| p.exchange.iter().copied())
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn cells_are_indexed_by_plane_and_row() {
-        let dims = [4, 3, 2];
-        let mut c = SolidCells::new(dims);
-        // Plane 0: rows 0 and 2 (row 1 empty); plane 1: row 1.
-        for (idx, b) in [(1, 0.5), (2, 1.0), (9, 0.25), (12 + 5, 0.75)] {
-            c.push(idx, b, [0.0; 3]);
-        }
-        assert_eq!(c.len(), 4);
-        let p0 = &c.planes()[0];
-        assert_eq!(p0.row(0), (0, &[1u32, 2][..]));
-        assert_eq!(p0.row(1), (2, &[][..]));
-        assert_eq!(p0.row(2), (2, &[9u32][..]));
-        let p1 = &c.planes()[1];
-        assert_eq!(p1.row(0), (0, &[][..]));
-        assert_eq!(p1.row(1), (0, &[17u32][..]));
-        assert_eq!(p1.row(2), (1, &[][..]));
-        assert_eq!(c.nodes().collect::<Vec<_>>(), [1, 2, 9, 17]);
-        assert!(c.exchange().next().is_none(), "no exchange before a step");
-        c.clear();
-        assert!(c.is_empty());
-        assert_eq!(c.planes()[0].row(0), (0, &[][..]));
-    }
-
-    #[test]
-    fn pushes_out_of_order_or_out_of_range_are_refused() {
-        let dims = [4, 3, 2];
-        let refused = |cells: &[(usize, Real)]| {
-            let cells = cells.to_vec();
-            std::panic::catch_unwind(move || {
-                let mut c = SolidCells::new(dims);
-                for (idx, b) in cells {
-                    c.push(idx, b, [0.0; 3]);
-                }
-            })
-            .is_err()
-        };
-        assert!(!refused(&[(3, 0.5), (4, 0.5)]));
-        assert!(refused(&[(4, 0.5), (3, 0.5)]), "decreasing");
-        assert!(refused(&[(4, 0.5), (4, 0.5)]), "repeated");
-        assert!(refused(&[(24, 0.5)]), "outside the lattice");
-        assert!(refused(&[(3, 1.5)]), "weight above 1");
-        let mut plane = PlaneCells::new(dims, 1);
-        assert!(
-            std::panic::catch_unwind(move || plane.push(3, 0.5, [0.0; 3])).is_err(),
-            "node of another plane"
-        );
-    }
-
-    #[test]
-    fn a_row_run_is_the_same_as_its_pushes_and_is_checked() {
-        let dims = [4, 3, 2];
-        let cell = |k: usize| (0.25 * k as Real, [k as Real, 1.0, 2.0]);
-        let mut pushed = PlaneCells::new(dims, 1);
-        let mut run = PlaneCells::new(dims, 1);
-        pushed.push(13, 0.5, [0.0; 3]);
-        run.push(13, 0.5, [0.0; 3]);
-        for k in 0..3 {
-            let (b, v) = cell(k);
-            pushed.push(17 + k, b, v);
-        }
-        run.extend_row(17, 3, cell);
-        run.extend_row(20, 0, cell);
-        assert_eq!(run.nodes(), pushed.nodes());
-        assert_eq!(run.weights(), pushed.weights());
-        assert_eq!(run.velocities(), pushed.velocities());
-        for y in 0..3 {
-            assert_eq!(run.row(y), pushed.row(y));
-        }
-        let refused = |first: usize, n: usize, b: Real| {
-            std::panic::catch_unwind(move || {
-                let mut p = PlaneCells::new(dims, 1);
-                p.push(14, 0.5, [0.0; 3]);
-                p.extend_row(first, n, |_| (b, [0.0; 3]));
-            })
-            .is_err()
-        };
-        assert!(!refused(15, 1, 0.5));
-        assert!(refused(14, 2, 0.5), "not after the last cell");
-        assert!(refused(15, 2, 0.5), "leaves its row");
-        assert!(refused(21, 4, 0.5), "leaves the plane");
-        assert!(refused(16, 2, -0.1), "weight below 0");
     }
 }

@@ -6,8 +6,6 @@
 
 mod kernel;
 
-#[cfg(test)]
-pub(crate) use kernel::reference_collide;
 pub(crate) use kernel::{Pops, collide, collide_psm};
 
 use crate::Real;
@@ -66,23 +64,6 @@ impl Rates {
             omega_minus,
             force_plus: 1.0 - 0.5 * omega_plus,
             force_minus: 1.0 - 0.5 * omega_minus,
-        }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn trt_rates_reproduce_the_magic_parameter() {
-        for tau in [0.51, 0.8, 1.0, 3.0] {
-            let r = Rates::new(tau, Collision::TRT);
-            let lambda = (1.0 / r.omega_plus - 0.5) * (1.0 / r.omega_minus - 0.5);
-            assert!((lambda - 3.0 / 16.0).abs() < 1e-14);
-            let b = Rates::new(tau, Collision::Bgk);
-            assert_eq!(b.omega_plus, b.omega_minus);
-            assert!((Collision::Bgk.magic(tau) - (tau - 0.5).powi(2)).abs() < 1e-15);
         }
     }
 }

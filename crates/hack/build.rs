@@ -1,0 +1,2 @@
+//! Empty: the build-dependencies of this crate unify host-side features (Cargo.toml).
+fn main() {}
