@@ -88,13 +88,27 @@ impl Simulation {
     /// Advances `n` steps, then checks the state: a non-finite fluid or particle state,
     /// or a lattice Mach number above `lattice.max_mach`, is an error naming the step.
     pub fn step(&mut self, n: u64) -> Result<(), RunError> {
+        self.step_until(n, &std::sync::atomic::AtomicBool::new(false))
+            .map(|_| ())
+    }
+
+    /// [`Simulation::step`], stopping early once `stop` is set (looked at before every
+    /// step): returns the steps done, the state checked after the last of them. A stop
+    /// leaves the state at the last whole step, as a checkpoint would.
+    pub fn step_until(
+        &mut self,
+        n: u64,
+        stop: &std::sync::atomic::AtomicBool,
+    ) -> Result<u64, RunError> {
         let engine = self.model.engine_mut();
-        for _ in 0..n {
+        let mut done = 0;
+        while done < n && !stop.load(std::sync::atomic::Ordering::Relaxed) {
             engine.advance()?;
+            done += 1;
         }
         engine.refresh();
         let sums = self.model.engine().solver().map(Solver::fluid_sums);
-        check(self.model.as_ref(), sums.as_ref()).map(|_| ())
+        check(self.model.as_ref(), sums.as_ref()).map(|_| done)
     }
 
     /// The state a checkpoint holds.

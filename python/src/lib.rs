@@ -383,25 +383,49 @@ impl PySimulation {
         Ok(Self { sim })
     }
 
-    /// Advances `n` steps with the GIL released, in chunks between which Ctrl-C is
-    /// honoured: a KeyboardInterrupt leaves the state at the last whole chunk.
+    /// Advances `n` steps with the GIL released, on a worker thread, while the calling
+    /// thread looks for Ctrl-C every 20 ms: a KeyboardInterrupt stops the steps before
+    /// the next one and leaves the state at the last whole step.
     #[pyo3(signature = (n=1))]
     fn step(&mut self, py: Python<'_>, n: u64) -> PyResult<()> {
-        let mut left = n;
-        let mut chunk = 1u64;
-        while left > 0 {
-            let k = chunk.min(left);
-            let sim = &mut self.sim;
-            let t0 = std::time::Instant::now();
-            py.detach(|| sim.step(k)).map_err(run_err)?;
-            left -= k;
-            py.check_signals()?;
-            // Chunks of about 0.1 s: responsive to Ctrl-C, cheap to check.
-            if t0.elapsed() < Duration::from_millis(50) {
-                chunk = chunk.saturating_mul(2);
+        let stop = AtomicBool::new(false);
+        let sim = &mut self.sim;
+        let (result, interrupt) = std::thread::scope(|s| {
+            let (tx, mut rx) = std::sync::mpsc::channel();
+            let stop = &stop;
+            s.spawn(move || {
+                let _ = tx.send(sim.step_until(n, stop));
+            });
+            let mut interrupt: Option<PyErr> = None;
+            loop {
+                let (got, back) =
+                    py.detach(move || (rx.recv_timeout(Duration::from_millis(20)), rx));
+                rx = back;
+                match got {
+                    Ok(result) => return (result, interrupt),
+                    Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {
+                        if interrupt.is_none()
+                            && let Err(e) = py.check_signals()
+                        {
+                            stop.store(true, Ordering::Relaxed);
+                            interrupt = Some(e);
+                        }
+                    }
+                    Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
+                        return (
+                            Err(lbdem::RunError::State(
+                                "the stepping thread panicked".into(),
+                            )),
+                            interrupt,
+                        );
+                    }
+                }
             }
+        });
+        match interrupt {
+            Some(e) => Err(e),
+            None => result.map(|_| ()).map_err(run_err),
         }
-        Ok(())
     }
 
     /// The case kind.

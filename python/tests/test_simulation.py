@@ -127,27 +127,53 @@ def test_bad_input_raises():
         lbdem.Simulation(SETTLING).step(-1)
 
 
-def test_ctrl_c_stops_a_long_step_between_chunks():
+def _interrupter(first=0.5, every=5.0, limit=60.0):
+    """Interrupts the main thread (as Ctrl-C does) after `first` s, then every `every` s
+    until the returned event is set, for at most `limit` s; returns the event and the
+    count of interrupts sent. Python may swallow an interrupt that lands while a
+    finaliser runs in the main thread (it reports it as "Exception ignored"), so a test
+    that sent only one could wait for the whole 10⁷ steps instead of failing."""
     import _thread
     import threading
 
+    done, sent = threading.Event(), [0]
+
+    def run():
+        wait = first
+        while not done.wait(wait) and (sent[0] == 0 or first + every * sent[0] <= limit):
+            sent[0] += 1
+            _thread.interrupt_main()
+            wait = every
+
+    threading.Thread(target=run, daemon=True).start()
+    return done, sent
+
+
+def test_ctrl_c_stops_a_long_step_between_chunks():
+    import time
+    import warnings
+
     sim = lbdem.Simulation(SETTLING, threads=1)
-    timer = threading.Timer(0.5, _thread.interrupt_main)
-    timer.start()
-    with pytest.raises(KeyboardInterrupt):
-        sim.step(10**7)
-    timer.cancel()
-    done = sim.steps
-    assert 0 < done < 10**7
-    sim.step(1)  # still usable
-    assert sim.steps == done + 1
-    # Building a large packing is abandoned too.
-    big = PACKING.replace("count = 150", "count = 20000").replace("8.0e-3", "4.0e-2")
-    timer = threading.Timer(0.5, _thread.interrupt_main)
-    timer.start()
-    with pytest.raises(KeyboardInterrupt):
-        lbdem.Simulation(lbdem.Case.from_str(big))
-    timer.cancel()
+    for what, action in [("a long step", lambda: sim.step(10**7)), ("a large packing", None)]:
+        if action is None:
+            # Building a large packing is abandoned too.
+            big = PACKING.replace("count = 150", "count = 20000").replace("8.0e-3", "4.0e-2")
+            action = lambda: lbdem.Simulation(lbdem.Case.from_str(big))  # noqa: E731
+        done, sent = _interrupter()
+        t0 = time.monotonic()
+        with pytest.raises(KeyboardInterrupt):
+            action()
+        done.set()
+        elapsed = time.monotonic() - t0
+        # Honoured within a second of an interrupt (chunks of ~0.1 s).
+        assert elapsed < 1.5 + 5.0 * (sent[0] - 1), (what, elapsed, sent[0])
+        if sent[0] > 1:
+            warnings.warn(f"{what}: the first interrupt was lost; stopped after {sent[0]}")
+        if what == "a long step":
+            steps = sim.steps
+            assert 0 < steps < 10**7
+            sim.step(1)  # still usable
+            assert sim.steps == steps + 1
 
 
 SAND = """kind = "sand_production"
