@@ -648,11 +648,19 @@ const PEAK_FACTOR: f64 = 3.0;
 /// bonding.
 const BONDS_PER_GRAIN: f64 = 8.0;
 /// Particle-steps per second assumed for the run-time estimates (2 threads; the sand
-/// bench measured 4.3·10⁶ in the injection, docs/performance.md).
-const NOMINAL_PARTICLE_STEPS: f64 = 4e6;
-/// Lattice-node updates per second of the fluid side of a coupled step (2 threads;
-/// the sand bench: 27·10⁶ with a third of the cells covered).
-const NOMINAL_COUPLED_LUPS: f64 = 25e6;
+/// bench measured 6.1·10⁶ on the default example and 5.6·10⁶ at the paper's size in
+/// the injection, docs/performance.md).
+const NOMINAL_PARTICLE_STEPS: f64 = 5e6;
+/// The same for the preparation's estimate, whose compaction constants below were
+/// fitted with it (the preparation runs on ~1.3 cores: docs/sand_production.md).
+const PREPARATION_PARTICLE_STEPS: f64 = 4e6;
+/// The fluid side of a coupled step (solid-fraction update, sweep, force reduction) as
+/// `FLUID_STEP_OVERHEAD + cells / NOMINAL_COUPLED_LUPS` seconds (2 threads): the line
+/// through the sand bench's two sizes (docs/performance.md), 8.94 ms on the default
+/// example's 257 k nodes and 520 ms on the paper's 25.5 M. A single rate fitted on the
+/// small lattice put the paper's run at twice what it takes.
+const NOMINAL_COUPLED_LUPS: f64 = 49e6;
+const FLUID_STEP_OVERHEAD: f64 = 3.7e-3;
 /// Compaction steps per step of the servo's top speed over the loose box's excess
 /// length, plus the steps of the two later stages (fitted to the small and the paper's
 /// case: 7.0 and 5.7, and 22 000 to 39 000 steps).
@@ -1068,7 +1076,7 @@ impl SandProductionCase {
         d.push("lattice steps", None, Some(steps));
         let cells = (s.dims[0] * s.dims[1] * s.dims[2]) as f64;
         let dem_steps = steps * s.substeps as f64;
-        let estimate = cells * steps / NOMINAL_COUPLED_LUPS
+        let estimate = steps * (FLUID_STEP_OVERHEAD + cells / NOMINAL_COUPLED_LUPS)
             + dem_steps * s.count as f64 / NOMINAL_PARTICLE_STEPS;
         d.push(
             "estimated run time (2 threads, after preparation)",
@@ -1079,7 +1087,7 @@ impl SandProductionCase {
         let travel =
             (s.loose_length - self.domain.sample_length) / (0.002 * self.grains.radius_min);
         let preparation = s.count as f64 * (COMPACTION_SLOWDOWN * travel + LATER_STAGES_STEPS)
-            / NOMINAL_PARTICLE_STEPS;
+            / PREPARATION_PARTICLE_STEPS;
         d.push(
             "estimated preparation time (2 threads)",
             Some((preparation, "s")),
