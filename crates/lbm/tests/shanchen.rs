@@ -218,6 +218,70 @@ fn contact_angle(g_solid: [f64; 2], r0: f64, steps: u64) -> f64 {
     ((wall - yc) / r).acos().to_degrees()
 }
 
+/// The contact angle (degrees, through component 0) of the two menisci of a slab of
+/// component 0 across a channel: solid rows y = 0 and y = ny − 1 (halfway walls at
+/// y = ½ and ny − 3/2, H = ny − 2), periodic in x, component 0 in the middle half of
+/// the length. Each meniscus is an arc of a circle meeting both walls at the angle,
+/// cos θ = ±(H/2)/R, the sign + when the circle's centre lies in component 1. Unlike a
+/// sessile drop this is symmetric: at a neutral wall both menisci are flat with no
+/// pressure difference, and swapping the adhesions swaps the two components' roles
+/// exactly. Returns the two menisci's angles and sagittas (the spread in x of the
+/// interface between the centre line and the rows nearest the walls that are fitted).
+fn meniscus_angles(g_solid: [f64; 2], ny: usize, nx: usize, steps: u64) -> [(f64, f64); 2] {
+    let (x1, x2) = (nx as f64 / 4.0, 3.0 * nx as f64 / 4.0);
+    let mut sim = TwoComponent::new(
+        [nx, ny, 1],
+        slit(nx, ny),
+        params([1.0, 1.0], g_solid, 0.0),
+        |i| {
+            let x = (i % nx) as f64 + 0.5;
+            // Component 0 (d < 0) between x1 and x2.
+            profile((x - x1).abs().min((x - x2).abs()) * if x > x1 && x < x2 { -1.0 } else { 1.0 })
+        },
+    )
+    .with_pool(pool(2));
+    for _ in 0..steps {
+        sim.step();
+    }
+    let phi = |x: usize, y: usize| phase(&sim, sim.index(x, y, 0));
+    let half = (ny as f64 - 1.0) / 2.0; // the channel's centre line
+    let a = (ny - 2) as f64 / 2.0;
+    [(0, nx / 2), (nx / 2, nx)].map(|(lo, hi)| {
+        // The crossings of ½ along the rows of this half of the channel, away from the
+        // wall layers (5 nodes), and along the columns where the arc is steep enough.
+        let mut pts = Vec::new();
+        for y in 6..ny - 6 {
+            for x in lo..hi - 1 {
+                let (p, q) = (phi(x, y), phi(x + 1, y));
+                if (p - 0.5) * (q - 0.5) < 0.0 {
+                    pts.push((x as f64 + 0.5 + (0.5 - p) / (q - p), y as f64 + 0.5));
+                }
+            }
+        }
+        let ((xc, _), r) = circle(&pts);
+        // Where the arc crosses the centre line, and which side of it component 0 is.
+        let xm = pts
+            .iter()
+            .min_by(|p, q| (p.1 - half).abs().total_cmp(&(q.1 - half).abs()))
+            .unwrap()
+            .0;
+        let zero_right = phi((xm.round() as usize + 3).min(nx - 1), ny / 2) > 0.5;
+        // The centre lies in component 1 when it is on the side away from component 0.
+        let centre_in_one = (xc < xm) == zero_right;
+        // A flat meniscus (neutral wall) has no finite circle: cos θ = 0.
+        let c = if r.is_finite() { (a / r).min(1.0) } else { 0.0 };
+        let (x_lo, x_hi) = pts
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), p| {
+                (l.min(p.0), h.max(p.0))
+            });
+        (
+            (if centre_in_one { c } else { -c }).acos().to_degrees(),
+            x_hi - x_lo,
+        )
+    })
+}
+
 /// Huang, Thorne, Schaap & Sukop (2007), Phys. Rev. E 76, 066701, Eq. 10:
 /// cos θ₀ = (G_s¹ − G_s⁰) / (G (ρ_hi − ρ_lo) / 2).
 fn huang(g_solid: [f64; 2]) -> f64 {
@@ -226,9 +290,11 @@ fn huang(g_solid: [f64; 2]) -> f64 {
         .to_degrees()
 }
 
-/// Not yet met at this size (docs/validation.md, "Contact angle"): at R₀ = 18 the
-/// non-wetting drop is 5.2° above Huang's estimate and the neutral one 2.9° above 90°
-/// (a drop compressed by its Laplace pressure); run with `--ignored`.
+/// The sessile-drop measure, not met at this size (docs/validation.md, "Contact
+/// angle"): at R₀ = 18 the non-wetting drop is 5.2° above Huang's estimate and the
+/// neutral one 2.9° above 90° (a drop compressed by its Laplace pressure, so its phase
+/// and the surrounding one are not mirror images); run with `--ignored`. The asserted
+/// measure is the menisci's (`meniscus_contact_angles_…`).
 #[test]
 #[ignore]
 fn contact_angles_follow_huang_and_opposite_adhesions_are_supplementary() {
@@ -252,6 +318,47 @@ fn contact_angles_follow_huang_and_opposite_adhesions_are_supplementary() {
         (angles[1] + angles[2] - 180.0).abs() < 1.0,
         "supplementary: {angles:?}"
     );
+}
+
+/// The contact angle against Huang et al. (2007) from the menisci of a slab across a
+/// channel (H = 40): within 5° for wetting and non-wetting walls, 90° ± 1° at a
+/// neutral wall, and opposite adhesions supplementary to 1° (docs/validation.md,
+/// "Contact angle").
+#[test]
+fn meniscus_contact_angles_follow_huang_and_opposite_adhesions_are_supplementary() {
+    let cases = [
+        [0.0, 0.0],
+        [-0.3, 0.3],
+        [0.3, -0.3],
+        [-0.15, 0.15],
+        [0.15, -0.15],
+    ];
+    let mut angles = Vec::new();
+    for g in cases {
+        let [(t1, s1), (t2, s2)] = meniscus_angles(g, 42, 120, 12_000);
+        let (theta, expected) = (0.5 * (t1 + t2), huang(g));
+        eprintln!(
+            "G_s = {g:?}: θ = {theta:.2}° ({t1:.2}°, {t2:.2}°; sagittas {s1:.3}, {s2:.3}), Huang et al. (2007) {expected:.2}°"
+        );
+        if g == [0.0, 0.0] {
+            // Flat: measured directly, not only through the fit.
+            assert!(s1.max(s2) < 0.05, "neutral menisci not flat: {s1} {s2}");
+        }
+        assert!((t1 - t2).abs() < 1.0, "the two menisci: {t1} {t2}");
+        assert!(
+            (theta - expected).abs() < 5.0,
+            "G_s = {g:?}: θ = {theta:.2}° vs {expected:.2}°"
+        );
+        angles.push(theta);
+    }
+    assert!((angles[0] - 90.0).abs() < 1.0, "neutral: {}", angles[0]);
+    for (w, n) in [(1, 2), (3, 4)] {
+        assert!(angles[w] < 85.0 && angles[n] > 95.0, "{angles:?}");
+        assert!(
+            (angles[w] + angles[n] - 180.0).abs() < 1.0,
+            "supplementary: {angles:?}"
+        );
+    }
 }
 
 /// Layered co-current flow in a slit of half-width a: wetting films (component 0,
