@@ -268,16 +268,23 @@ fn meniscus_angles(g_solid: [f64; 2], ny: usize, nx: usize, steps: u64) -> [(f64
         let zero_right = phi((xm.round() as usize + 3).min(nx - 1), ny / 2) > 0.5;
         // The centre lies in component 1 when it is on the side away from component 0.
         let centre_in_one = (xc < xm) == zero_right;
-        // A flat meniscus (neutral wall) has no finite circle: cos θ = 0.
-        let c = if r.is_finite() { (a / r).min(1.0) } else { 0.0 };
         let (x_lo, x_hi) = pts
             .iter()
             .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), p| {
                 (l.min(p.0), h.max(p.0))
             });
+        let sagitta = x_hi - x_lo;
+        // A flat meniscus (neutral wall) is a circle of infinite radius, where the
+        // algebraic fit is degenerate: cos θ = 0. Below a sagitta of 10⁻³ over the
+        // fitted rows, R > 10⁵ and θ is within 0.02° of 90°.
+        let c = if sagitta < 1e-3 || !r.is_finite() {
+            0.0
+        } else {
+            (a / r).min(1.0)
+        };
         (
             (if centre_in_one { c } else { -c }).acos().to_degrees(),
-            x_hi - x_lo,
+            sagitta,
         )
     })
 }
@@ -357,6 +364,20 @@ fn meniscus_contact_angles_follow_huang_and_opposite_adhesions_are_supplementary
         assert!(
             (angles[w] + angles[n] - 180.0).abs() < 1.0,
             "supplementary: {angles:?}"
+        );
+    }
+}
+
+/// The menisci at twice the CI size (H = 80, 48 000 steps), for docs/validation.md;
+/// `--ignored`, 2 min.
+#[test]
+#[ignore]
+fn full_size_menisci() {
+    for g in [[0.0, 0.0], [-0.3, 0.3], [-0.15, 0.15]] {
+        let [(t1, s1), (t2, s2)] = meniscus_angles(g, 82, 240, 48_000);
+        eprintln!(
+            "H = 80, G_s = {g:?}: θ = {t1:.2}°, {t2:.2}° (sagittas {s1:.4}, {s2:.4}), Huang et al. {:.2}°",
+            huang(g)
         );
     }
 }
