@@ -2,7 +2,10 @@
 network of a real packing against networkx."""
 
 import os
+import signal
 import subprocess
+import time
+import warnings
 
 import h5py
 import networkx as nx
@@ -130,9 +133,8 @@ def test_bad_input_raises():
 def _interrupter(first=0.5, every=5.0, limit=60.0):
     """Interrupts the main thread (as Ctrl-C does) after `first` s, then every `every` s
     until the returned event is set, for at most `limit` s; returns the event and the
-    count of interrupts sent. Python may swallow an interrupt that lands while a
-    finaliser runs in the main thread (it reports it as "Exception ignored"), so a test
-    that sent only one could wait for the whole 10⁷ steps instead of failing."""
+    count of interrupts sent. If the interrupts do not reach the step, the test fails
+    after `limit` s instead of waiting for the whole 10⁷ steps."""
     import _thread
     import threading
 
@@ -150,9 +152,18 @@ def _interrupter(first=0.5, every=5.0, limit=60.0):
 
 
 def test_ctrl_c_stops_a_long_step_between_chunks():
-    import time
-    import warnings
+    # A process started with SIGINT ignored (a background job of a non-interactive
+    # shell, as CI may start it) keeps it ignored, and then Python has no handler for
+    # `interrupt_main` to trip: the 10⁷ steps would run to the end. Ctrl-C in a normal
+    # session reaches Python's default handler; install it for the test.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        _ctrl_c_stops()
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
+
+def _ctrl_c_stops():
     sim = lbdem.Simulation(SETTLING, threads=1)
     for what, action in [("a long step", lambda: sim.step(10**7)), ("a large packing", None)]:
         if action is None:
@@ -165,10 +176,10 @@ def test_ctrl_c_stops_a_long_step_between_chunks():
             action()
         done.set()
         elapsed = time.monotonic() - t0
-        # Honoured within a second of an interrupt (chunks of ~0.1 s).
+        # Honoured within a second of an interrupt (the step looks every 20 ms).
         assert elapsed < 1.5 + 5.0 * (sent[0] - 1), (what, elapsed, sent[0])
         if sent[0] > 1:
-            warnings.warn(f"{what}: the first interrupt was lost; stopped after {sent[0]}")
+            warnings.warn(f"{what}: stopped only after {sent[0]} interrupts")
         if what == "a long step":
             steps = sim.steps
             assert 0 < steps < 10**7
