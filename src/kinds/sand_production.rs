@@ -651,9 +651,12 @@ const BONDS_PER_GRAIN: f64 = 8.0;
 /// bench measured 6.1·10⁶ on the default example and 5.6·10⁶ at the paper's size in
 /// the injection, docs/performance.md).
 const NOMINAL_PARTICLE_STEPS: f64 = 5e6;
-/// The same for the preparation's estimate, whose compaction constants below were
-/// fitted with it (the preparation runs on ~1.3 cores: docs/sand_production.md).
-const PREPARATION_PARTICLE_STEPS: f64 = 4e6;
+/// The same for the preparation's estimate (the compaction constants below): 4·10⁶
+/// when they were fitted; the preparations measured on 2026-12-19 (16 s for the small
+/// example, 329 s at the paper's size, docs/performance.md) took half the time that
+/// gave, 1.9× and 2.0× faster, since the DEM's light loops stopped forking below 2 048
+/// particles and the bonded settling takes the bonds' step.
+const PREPARATION_PARTICLE_STEPS: f64 = 8e6;
 /// The fluid side of a coupled step (solid-fraction update, sweep, force reduction) as
 /// `FLUID_STEP_OVERHEAD + cells / NOMINAL_COUPLED_LUPS` seconds (2 threads): the line
 /// through the sand bench's two sizes (docs/performance.md), 8.94 ms on the default
