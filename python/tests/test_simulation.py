@@ -151,40 +151,38 @@ def _interrupter(first=0.5, every=5.0, limit=60.0):
     return done, sent
 
 
-def test_ctrl_c_stops_a_long_step_between_chunks():
+def _stops_on_ctrl_c(what, action):
+    """`action()` raises KeyboardInterrupt within a second of an interrupt (the
+    calling thread looks every 20 ms)."""
+    done, sent = _interrupter()
+    t0 = time.monotonic()
+    with pytest.raises(KeyboardInterrupt):
+        action()
+    done.set()
+    elapsed = time.monotonic() - t0
+    assert elapsed < 1.5 + 5.0 * (sent[0] - 1), (what, elapsed, sent[0])
+    if sent[0] > 1:
+        warnings.warn(f"{what}: stopped only after {sent[0]} interrupts")
+
+
+def test_ctrl_c_stops_a_long_step_and_a_large_packing():
     # A process started with SIGINT ignored (a background job of a non-interactive
     # shell, as CI may start it) keeps it ignored, and then Python has no handler for
     # `interrupt_main` to trip: the 10⁷ steps would run to the end. Ctrl-C in a normal
     # session reaches Python's default handler; install it for the test.
     previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
-        _ctrl_c_stops()
+        sim = lbdem.Simulation(SETTLING, threads=1)
+        _stops_on_ctrl_c("a long step", lambda: sim.step(10**7))
+        steps = sim.steps
+        assert 0 < steps < 10**7
+        sim.step(1)  # still usable
+        assert sim.steps == steps + 1
+        # Building a large packing is abandoned too.
+        big = PACKING.replace("count = 150", "count = 20000").replace("8.0e-3", "4.0e-2")
+        _stops_on_ctrl_c("a large packing", lambda: lbdem.Simulation(lbdem.Case.from_str(big)))
     finally:
         signal.signal(signal.SIGINT, previous)
-
-
-def _ctrl_c_stops():
-    sim = lbdem.Simulation(SETTLING, threads=1)
-    for what, action in [("a long step", lambda: sim.step(10**7)), ("a large packing", None)]:
-        if action is None:
-            # Building a large packing is abandoned too.
-            big = PACKING.replace("count = 150", "count = 20000").replace("8.0e-3", "4.0e-2")
-            action = lambda: lbdem.Simulation(lbdem.Case.from_str(big))  # noqa: E731
-        done, sent = _interrupter()
-        t0 = time.monotonic()
-        with pytest.raises(KeyboardInterrupt):
-            action()
-        done.set()
-        elapsed = time.monotonic() - t0
-        # Honoured within a second of an interrupt (the step looks every 20 ms).
-        assert elapsed < 1.5 + 5.0 * (sent[0] - 1), (what, elapsed, sent[0])
-        if sent[0] > 1:
-            warnings.warn(f"{what}: stopped only after {sent[0]} interrupts")
-        if what == "a long step":
-            steps = sim.steps
-            assert 0 < steps < 10**7
-            sim.step(1)  # still usable
-            assert sim.steps == steps + 1
 
 
 SAND = """kind = "sand_production"

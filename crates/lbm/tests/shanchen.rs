@@ -248,7 +248,7 @@ fn meniscus_angles(g_solid: [f64; 2], ny: usize, nx: usize, steps: u64) -> [(f64
     let a = (ny - 2) as f64 / 2.0;
     [(0, nx / 2), (nx / 2, nx)].map(|(lo, hi)| {
         // The crossings of ½ along the rows of this half of the channel, away from the
-        // wall layers (5 nodes), and along the columns where the arc is steep enough.
+        // wall layers (5 nodes).
         let mut pts = Vec::new();
         for y in 6..ny - 6 {
             for x in lo..hi - 1 {
