@@ -99,6 +99,59 @@ fn settling_sphere_terminal_drag_matches_faxen_for_both_placements() {
     }
 }
 
+/// ten Cate et al. (2002), case E1: the terminal velocity u∞ in an unbounded fluid from
+/// Abraham's drag correlation, C_D = 24/9.06² (1 + 9.06/√Re)², which their Table 1's
+/// u∞ comes from (it reproduces its Re = 1.5 and St = 0.19), by bisection.
+fn abraham_terminal_velocity(d: f64, rho_p: f64, rho_f: f64, mu: f64, g: f64) -> f64 {
+    let excess = |u: f64| {
+        let re = rho_f * u * d / mu;
+        let cd = 24.0 / (9.06f64 * 9.06) * (1.0 + 9.06 / re.sqrt()).powi(2);
+        (rho_p - rho_f) * g * d / 6.0 - cd * rho_f * u * u / 8.0
+    };
+    let (mut lo, mut hi) = (1e-6, 10.0);
+    for _ in 0..100 {
+        let mid = 0.5 * (lo + hi);
+        if excess(mid) > 0.0 {
+            lo = mid
+        } else {
+            hi = mid
+        }
+    }
+    lo
+}
+
+#[test]
+fn settling_sphere_peak_in_a_closed_box_matches_ten_cate_e1() {
+    // Their Table 2: the largest velocity measured in the box is 0.947 u∞ for E1
+    // (docs/validation.md). At 9 cells per diameter (the example has 12), 22 s.
+    let _io = crate::io_lock();
+    let u_inf = abraham_terminal_velocity(0.015, 1120.0, 970.0, 0.373, 9.81);
+    let re = 970.0 * u_inf * 0.015 / 0.373;
+    assert!(
+        (u_inf - 0.038).abs() < 0.0005 && (re - 1.5).abs() < 0.05,
+        "u∞ {u_inf}, Re {re}"
+    );
+    let measured = 0.947 * u_inf;
+    let text =
+        example("settling_sphere_box.toml").replace("dx = 1.25e-3", "dx = 1.6666666666666667e-3");
+    let s = run(&Case::parse(&text, None).unwrap());
+    let peak = num(&s, "max_velocity_m_s");
+    eprintln!(
+        "ten Cate E1, 9 cells per diameter: peak {peak:.5} m/s, measured {measured:.5} ({:+.2}%), u∞ {u_inf:.5}",
+        100.0 * (peak / measured - 1.0)
+    );
+    assert_eq!(num(&s, "cells_per_diameter").round(), 9.0);
+    assert_eq!(s["settled"], true, "the sphere reaches the floor");
+    assert!(
+        peak < u_inf,
+        "the box slows the sphere below u∞: {peak} ≥ {u_inf}"
+    );
+    assert!(
+        (peak / measured - 1.0).abs() < 0.03,
+        "peak {peak} m/s against the measured {measured} m/s"
+    );
+}
+
 /// A spinning sphere of `d` cells in a periodic cube of `3d` cells (solid fraction
 /// 0.0194 at every resolution): the torque over Stokes' 8π μ a³ ω.
 fn torque_ratio(d: usize, weighting: &str, point: &str) -> f64 {
