@@ -104,6 +104,178 @@ fn read_h5(path: &Path) -> Result<Vec<Sphere>, String> {
     ))
 }
 
+/// A DEM sample read back from an lbdem results file: `/particles`, `/bonds` (with
+/// their state; a file written before the bonds' shear state was recorded gives zero
+/// shear and no damping) and `/walls`, with the kind and the case text that wrote it.
+#[derive(Clone, Debug)]
+pub struct DemSample {
+    /// The root attribute `kind`.
+    pub kind: String,
+    /// The root attribute `case_toml`: the case as run.
+    pub case_toml: String,
+    /// Ids.
+    pub id: Vec<u64>,
+    /// Centres (m).
+    pub position: Vec<[f64; 3]>,
+    /// Radii (m).
+    pub radius: Vec<f64>,
+    /// Masses (kg).
+    pub mass: Vec<f64>,
+    /// Velocities (m/s).
+    pub velocity: Vec<[f64; 3]>,
+    /// Angular velocities (rad/s).
+    pub angular_velocity: Vec<[f64; 3]>,
+    /// The bonds, broken ones included.
+    pub bonds: Vec<dem::Bond>,
+    /// The walls: `(point, outward normal into the sample)`.
+    pub walls: Vec<([f64; 3], [f64; 3])>,
+}
+
+/// Reads the DEM sample of a results file (`packing`, `dem`, …).
+#[cfg(feature = "hdf5")]
+pub fn read_dem_sample(path: &Path) -> Result<DemSample, String> {
+    use hdf5::types::VarLenUnicode;
+    let file =
+        hdf5::File::open(path).map_err(|e| format!("cannot open {}: {e}", path.display()))?;
+    let attr = |name: &str| -> Result<String, String> {
+        file.attr(name)
+            .and_then(|a| a.read_scalar::<VarLenUnicode>())
+            .map(|v| v.as_str().to_string())
+            .map_err(|e| format!("{}: the attribute {name}: {e}", path.display()))
+    };
+    let has = |name: &str| file.link_exists(name);
+    let f64s = |name: &str| -> Result<Vec<f64>, String> {
+        file.dataset(name)
+            .and_then(|d| d.read_raw())
+            .map_err(|e| format!("{}: /{name}: {e}", path.display()))
+    };
+    let u64s = |name: &str| -> Result<Vec<u64>, String> {
+        file.dataset(name)
+            .and_then(|d| d.read_raw())
+            .map_err(|e| format!("{}: /{name}: {e}", path.display()))
+    };
+    let triples = |name: &str, n: usize| -> Result<Vec<[f64; 3]>, String> {
+        let v = f64s(name)?;
+        if v.len() != 3 * n {
+            return Err(format!(
+                "{}: /{name} has {} values, not (n, 3) for n = {n}",
+                path.display(),
+                v.len()
+            ));
+        }
+        Ok(v.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect())
+    };
+    let same = |name: &str, len: usize, n: usize| -> Result<(), String> {
+        if len == n {
+            Ok(())
+        } else {
+            Err(format!(
+                "{}: /{name} has {len} rows, not {n}",
+                path.display()
+            ))
+        }
+    };
+    let (kind, case_toml) = (attr("kind")?, attr("case_toml")?);
+    let id = u64s("particles/id")?;
+    let n = id.len();
+    let radius = f64s("particles/radius")?;
+    same("particles/radius", radius.len(), n)?;
+    let mass = f64s("particles/mass")?;
+    same("particles/mass", mass.len(), n)?;
+    let position = triples("particles/position", n)?;
+    let velocity = triples("particles/velocity", n)?;
+    let angular_velocity = triples("particles/angular_velocity", n)?;
+    let mut bonds = Vec::new();
+    if has("bonds") && has("bonds/i") {
+        let (bi, bj) = (u64s("bonds/i")?, u64s("bonds/j")?);
+        let m = bi.len();
+        same("bonds/j", bj.len(), m)?;
+        let column = |name: &str| -> Result<Vec<f64>, String> {
+            let v = f64s(&format!("bonds/{name}"))?;
+            same(&format!("bonds/{name}"), v.len(), m)?;
+            Ok(v)
+        };
+        let optional = |name: &str| -> Result<Vec<f64>, String> {
+            if has(&format!("bonds/{name}")) {
+                column(name)
+            } else {
+                Ok(vec![0.0; m])
+            }
+        };
+        let (rl, kn, ks) = (
+            column("rest_length")?,
+            column("normal_stiffness")?,
+            column("shear_stiffness")?,
+        );
+        let (ft, fs, fnow) = (
+            column("max_tension")?,
+            column("max_shear")?,
+            column("normal_force")?,
+        );
+        let (cn, cs, fsh) = (
+            optional("normal_damping")?,
+            optional("shear_damping")?,
+            optional("shear_force")?,
+        );
+        let shear = if has("bonds/shear_displacement") {
+            triples("bonds/shear_displacement", m)?
+        } else {
+            vec![[0.0; 3]; m]
+        };
+        let intact: Vec<u8> = file
+            .dataset("bonds/intact")
+            .and_then(|d| d.read_raw())
+            .map_err(|e| format!("{}: /bonds/intact: {e}", path.display()))?;
+        same("bonds/intact", intact.len(), m)?;
+        for k in 0..m {
+            bonds.push(dem::Bond {
+                i: bi[k],
+                j: bj[k],
+                rest_length: rl[k],
+                kn: kn[k],
+                ks: ks[k],
+                max_tension: ft[k],
+                max_shear: fs[k],
+                normal_damping: cn[k],
+                shear_damping: cs[k],
+                shear: dem::math::Vec3::from(shear[k]),
+                normal_force: fnow[k],
+                shear_force: fsh[k],
+                intact: intact[k] != 0,
+            });
+        }
+    }
+    let walls = if has("walls") && has("walls/point") {
+        let points = f64s("walls/point")?;
+        let w = points.len() / 3;
+        let points = triples("walls/point", w)?;
+        let normals = triples("walls/normal", w)?;
+        points.into_iter().zip(normals).collect()
+    } else {
+        Vec::new()
+    };
+    Ok(DemSample {
+        kind,
+        case_toml,
+        id,
+        position,
+        radius,
+        mass,
+        velocity,
+        angular_velocity,
+        bonds,
+        walls,
+    })
+}
+
+#[cfg(not(feature = "hdf5"))]
+pub fn read_dem_sample(path: &Path) -> Result<DemSample, String> {
+    Err(format!(
+        "{}: this build has no HDF5 support (feature `hdf5`)",
+        path.display()
+    ))
+}
+
 /// Solid mask (x fastest) of a periodic box of `dims` cells of size `dx` whose lower
 /// corner is `origin`: a node is solid when its centre `origin + (i + ½)Δx` lies inside
 /// a sphere or one of its periodic images.
@@ -150,6 +322,91 @@ pub fn voxelize(spheres: &[Sphere], origin: [f64; 3], dx: f64, dims: [usize; 3])
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A DEM state written to a results file reads back whole: every particle and bond
+    /// field the run keeps (the bonds' shear spring and dampers included), bit for bit.
+    #[cfg(feature = "hdf5")]
+    #[test]
+    fn a_written_dem_state_reads_back_bit_for_bit() {
+        use dem::math::Vec3;
+        let mut p = dem::Particles::new();
+        for k in 0..3 {
+            let i = p
+                .insert(
+                    10 + 2 * k,
+                    Vec3::new(1e-3 * k as f64, 2e-3, 3e-3),
+                    5e-4,
+                    1e-6,
+                    0,
+                )
+                .unwrap();
+            p.velocity[i] = Vec3::new(0.1, -0.2, 0.3 * k as f64);
+            p.angular_velocity[i] = Vec3::new(1.0, 2.0, 3.0 + k as f64);
+        }
+        let material = dem::Material {
+            density: 2650.0,
+            young: 1e9,
+            poisson: 0.3,
+            friction: 0.45,
+            restitution: 0.5,
+            rolling_friction: 0.0,
+        };
+        let walls = vec![dem::Wall::new(Vec3::zeros(), Vec3::z(), material)];
+        let mut sys =
+            dem::DemSystem::new(p, vec![material], walls, dem::DemParams::default()).unwrap();
+        let bond = |i, j, intact| dem::Bond {
+            i,
+            j,
+            rest_length: 1.0001e-3,
+            kn: 1.5e5,
+            ks: 6e4,
+            max_tension: 0.4,
+            max_shear: 0.3,
+            normal_damping: 1.25e-2,
+            shear_damping: 7.5e-3,
+            shear: Vec3::new(1e-9, -2e-9, 3e-10),
+            normal_force: -0.01,
+            shear_force: 0.02,
+            intact,
+        };
+        sys.add_bonds(vec![bond(10, 12, true), bond(12, 14, false)])
+            .unwrap();
+        assert!(
+            sys.add_bonds(vec![bond(10, 12, true)]).is_err(),
+            "a pair twice"
+        );
+        assert!(
+            sys.add_bonds(vec![bond(10, 99, true)]).is_err(),
+            "no such grain"
+        );
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("results.h5");
+        let units = crate::units::Units {
+            dx: 0.0,
+            dt: 1e-7,
+            rho: 2650.0,
+        };
+        let f = crate::output::ResultsFile::create(&path, "packing", "kind = \"packing\"", &units)
+            .unwrap();
+        crate::output::write_dem_state(&f, "", &sys).unwrap();
+        f.close().unwrap();
+        let back = read_dem_sample(&path).unwrap();
+        assert_eq!(
+            (back.kind.as_str(), back.case_toml.as_str()),
+            ("packing", "kind = \"packing\"")
+        );
+        let q = &sys.particles;
+        assert_eq!(back.id, q.id);
+        assert_eq!(back.radius, q.radius);
+        assert_eq!(back.mass, q.mass);
+        let arr = |v: &[Vec3]| v.iter().map(|x| [x.x, x.y, x.z]).collect::<Vec<_>>();
+        assert_eq!(back.position, arr(&q.position));
+        assert_eq!(back.velocity, arr(&q.velocity));
+        assert_eq!(back.angular_velocity, arr(&q.angular_velocity));
+        assert_eq!(back.bonds.len(), 2);
+        assert_eq!(back.bonds, sys.bonds);
+        assert_eq!(back.walls, vec![([0.0; 3], [0.0, 0.0, 1.0])]);
+    }
 
     #[test]
     fn csv_with_header_and_comments() {

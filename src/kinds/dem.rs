@@ -520,7 +520,7 @@ impl Model for DemModel {
     }
     fn observe(&mut self, _: Option<&lbm::FluidSums>, _: u64) -> Result<Observation, RunError> {
         let sys = &self.sys;
-        let removed: f64 = sys.removed.iter().map(|r| r.mass).sum();
+        let removed = sys.removed.iter().fold(0.0, |m, r| m + r.mass);
         let mut row = vec![
             ("kinetic_energy_j", sys.particles.kinetic_energy()),
             ("contact_count", sys.contacts().len() as f64),
@@ -574,7 +574,7 @@ impl Model for DemModel {
         out.insert("removed_count".into(), json!(sys.removed.len()));
         out.insert(
             "removed_mass_kg".into(),
-            json!(sys.removed.iter().map(|r| r.mass).sum::<f64>()),
+            json!(sys.removed.iter().fold(0.0, |m, r| m + r.mass)),
         );
         out.insert("broken_bonds".into(), json!(sys.breaks.len()));
         out.insert(

@@ -29,6 +29,10 @@ pub enum ConfinementName {
     Isotropic,
     /// The walls normal to y and z.
     Lateral,
+    /// The upper x wall only; the y and z walls stay where `sample.box` puts them (a
+    /// sample that fills a given cross-section, e.g. for `preparation.from` of a
+    /// sand-production case).
+    Axial,
 }
 
 /// `[compaction]`.
@@ -37,7 +41,7 @@ pub enum ConfinementName {
 pub struct CompactionSection {
     /// Target confining stress (Pa).
     pub stress: f64,
-    /// `"isotropic"` (default) or `"lateral"`.
+    /// `"isotropic"` (default), `"lateral"` or `"axial"`.
     #[serde(default)]
     pub confinement: ConfinementName,
     /// Relative stress tolerance; 0.01.
@@ -192,6 +196,9 @@ impl PackingCase {
             confinement: match self.compaction.confinement {
                 ConfinementName::Isotropic => dem::Confinement::Isotropic,
                 ConfinementName::Lateral => dem::Confinement::Lateral,
+                ConfinementName::Axial => {
+                    dem::Confinement::Walls([false, true, false, false, false, false])
+                }
             },
             stress_tolerance: self.compaction.tolerance,
             volume_tolerance: 1e-5,
@@ -373,8 +380,8 @@ impl Model for PackingModel {
         m.insert("box_min_m".into(), json!(lo));
         // The mean over the faces of the servo-controlled axes is what the target is
         // compared with (a servo drives one face of an axis, the facing one carries the
-        // same load; the x walls of a "lateral" compaction are fixed and carry what
-        // they carry).
+        // same load; the x walls of a "lateral" compaction, and the y and z walls of an
+        // "axial" one, are fixed and carry what they carry).
         let servo = case.spec().confinement.servo_walls();
         let servo: [bool; 6] = std::array::from_fn(|w| servo[w & !1] || servo[w | 1]);
         let controlled: Vec<f64> = packing

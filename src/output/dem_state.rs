@@ -44,6 +44,12 @@ pub(crate) fn write_dem_state(
         val(&|x| x.max_shear),
         val(&|x| x.normal_force),
     );
+    let (cn, cs, fsh) = (
+        val(&|x| x.normal_damping),
+        val(&|x| x.shear_damping),
+        val(&|x| x.shear_force),
+    );
+    let shear = flat(&b.iter().map(|x| x.shear).collect::<Vec<_>>());
     let intact: Vec<u8> = b.iter().map(|x| u8::from(x.intact)).collect();
     results.write_columns(
         &path("bonds"),
@@ -56,6 +62,10 @@ pub(crate) fn write_dem_state(
             Column::F64("max_tension", &ft, 1),
             Column::F64("max_shear", &fs, 1),
             Column::F64("normal_force", &fnow, 1),
+            Column::F64("shear_force", &fsh, 1),
+            Column::F64("shear_displacement", &shear, 3),
+            Column::F64("normal_damping", &cn, 1),
+            Column::F64("shear_damping", &cs, 1),
             Column::U8("intact", &intact),
         ],
     )?;

@@ -26,8 +26,27 @@ use crate::run_summary as run;
 #[test]
 fn every_example_case_checks_and_runs_a_few_steps() {
     let _io = crate::io_lock();
+    // A case that starts from a sample made apart (`preparation.from`) reads the
+    // results of examples/sand_sample.toml, made here in full.
+    let samples = tempfile::tempdir().unwrap();
+    let sample = samples.path().join("sand_sample");
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples");
+    crate::run_in(
+        &Case::load(&root.join("sand_sample.toml")).unwrap(),
+        &sample,
+        2,
+    );
     for path in example_cases() {
-        let mut case = Case::load(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        let text = std::fs::read_to_string(&path).unwrap();
+        let text = text.replace(
+            "from = \"../out/sand_sample/results.h5\"",
+            &format!(
+                "from = {:?}",
+                sample.join("results.h5").display().to_string()
+            ),
+        );
+        let mut case =
+            Case::parse(&text, Some(&path)).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
         assert!(!case.derived().entries.is_empty());
         case.limit_steps(20).unwrap();
         let s = run(&case);

@@ -373,3 +373,172 @@ fn an_interrupted_run_leaves_a_readable_consistent_file() {
     let left: f64 = read("particles/mass").iter().sum();
     assert!((initial - left - s["produced_mass_kg"].as_f64().unwrap()).abs() <= 1e-12 * initial);
 }
+
+/// A packing for the tiny sample: its grains (the sand case's default material),
+/// compacted along x between y and z walls at its 5 mm width; `bonds` adds a `[bonds]`
+/// section.
+fn tiny_packing(bonds: &str) -> String {
+    format!(
+        r#"kind = "packing"
+
+[material]
+density = 2650.0
+young = 1.0e10
+friction = 0.45
+
+[sample]
+count = 110
+radius_min = 4.5e-4
+radius_max = 5.5e-4
+box = [0.012, 0.005, 0.005]
+
+[compaction]
+stress = 8e5
+confinement = "axial"
+tolerance = 0.02
+{bonds}"#
+    )
+}
+
+/// The tiny case started from the packing in `file`, without the keys the packing
+/// brings (`domain.sample_length`, and `[bonds]` when `keep_bonds` is false).
+fn from_packing(file: &std::path::Path, keep_bonds: bool) -> String {
+    let mut s = with(
+        &format!("\n[preparation]\nfrom = {:?}\n", file.display().to_string()),
+        &[("sample_length = 0.004\n", "")],
+    );
+    if !keep_bonds {
+        s = s.replace("[bonds]\ntensile_strength = 5e5\n", "");
+    }
+    s
+}
+
+#[test]
+fn a_sand_case_starts_from_a_packing_file_with_its_grains_bonds_and_box() {
+    let _io = crate::io_lock();
+    let dir = tempfile::tempdir().unwrap();
+    let read_bonds = |path: &std::path::Path, group: &str| {
+        let f = hdf5::File::open(path).unwrap();
+        let g = f.group(group).unwrap();
+        let col = |n: &str| g.dataset(n).unwrap().read_raw::<f64>().unwrap();
+        let ids = |n: &str| g.dataset(n).unwrap().read_raw::<u64>().unwrap();
+        let (i, j, t) = (ids("i"), ids("j"), col("max_tension"));
+        (0..i.len())
+            .map(|k| ((i[k].min(j[k]), i[k].max(j[k])), t[k]))
+            .collect::<HashMap<(u64, u64), f64>>()
+    };
+    for bonded in [false, true] {
+        let packing = Case::parse(
+            &tiny_packing(if bonded {
+                "\n[bonds]\ntensile_strength = 2e6\nmodulus = 1e9\n"
+            } else {
+                ""
+            }),
+            None,
+        )
+        .unwrap();
+        let pdir = dir.path().join(format!("packing_{bonded}"));
+        let p = crate::run_in(&packing, &pdir, 2);
+        let file = pdir.join("results.h5");
+        let n = p["particle_count"].as_u64().unwrap();
+        assert_eq!(p["box_y_m"], 0.005, "an axial packing keeps its width");
+        let case = Case::parse(&from_packing(&file, !bonded), None).unwrap();
+        let out = dir.path().join(format!("sand_{bonded}"));
+        let s = crate::run_in(&case, &out, 2);
+        let f = |k: &str| s[k].as_f64().unwrap_or_else(|| panic!("{k}: {:?}", s[k]));
+        eprintln!(
+            "bonded packing {bonded}: {n} grains, box {} m; sand: bonds {}, sample {} m, lost {}, broken in injection {}",
+            p["box_x_m"],
+            s["bond_count"],
+            s["sample_length_m"],
+            s["preparation_lost_grains"],
+            s["broken_bonds"]
+        );
+        assert_eq!(s["preparation_from"], file.display().to_string());
+        assert_eq!(s["preparation_axial_steps"], 0, "no generation");
+        // Every grain of the packing, none lost before the hole opens (after bonding).
+        let start = hdf5::File::open(out.join("results.h5")).unwrap();
+        let first = start.group("snapshots/000000000/particles").unwrap();
+        let count = first.dataset("id").unwrap().size() as u64;
+        assert_eq!(count + f("preparation_lost_grains") as u64, n);
+        // The box: its length the packing's, shortened by the compaction on three axes
+        // at the same stress by at most a few per cent.
+        let (len, box_x) = (f("sample_length_m"), p["box_x_m"].as_f64().unwrap());
+        assert!(
+            len <= box_x * 1.001 && len > 0.95 * box_x,
+            "sample {len} m from a packing of {box_x} m"
+        );
+        let bonds = read_bonds(&out.join("results.h5"), "snapshots/000000000/bonds");
+        if bonded {
+            // The packing's bonds, with their strength (its 2 MPa, not the case's
+            // default 1 MPa), and no new ones.
+            let made = read_bonds(&file, "bonds");
+            assert_eq!(f("bond_count") as usize, made.len());
+            assert_eq!(bonds.len(), made.len());
+            for (pair, t) in &made {
+                assert_eq!(bonds.get(pair), Some(t), "bond {pair:?}");
+            }
+        } else {
+            // Cemented here, at the case's 0.5 MPa: σ_max π r_b² of two grains in the
+            // size range.
+            assert!(f("bond_count") > 0.5 * n as f64, "{}", s["bond_count"]);
+            let strength = |r: f64| 5e5 * std::f64::consts::PI * r * r;
+            assert!(
+                bonds
+                    .values()
+                    .all(|&t| t >= strength(4.5e-4) * 0.999 && t <= strength(5.5e-4) * 1.001)
+            );
+        }
+    }
+
+    // Refused: keys the packing brings, a cross-section it does not fill, a file that is
+    // not a packing's, the hole open while it is compacted.
+    let file = dir.path().join("packing_true/results.h5");
+    let plain = dir.path().join("packing_false/results.h5");
+    let bonded_case = from_packing(&file, false);
+    for (text, key, words) in [
+        (
+            format!("{bonded_case}\n[grains]\ncount = 50\n"),
+            "grains",
+            "conflicts with preparation.from",
+        ),
+        (
+            bonded_case.replace(
+                "outlet_diameter = 0.003\n",
+                "outlet_diameter = 0.003\nsample_length = 0.004\n",
+            ),
+            "domain.sample_length",
+            "the sample's length is the packing's",
+        ),
+        (
+            from_packing(&file, true),
+            "bonds",
+            "the packing's bonds are kept",
+        ),
+        (
+            bonded_case.replace("width = 0.005", "width = 0.0055"),
+            "domain.width",
+            "compaction.confinement = \"axial\"",
+        ),
+        (
+            format!("{bonded_case}\n[outlet]\nopens = \"compaction\"\n"),
+            "outlet.opens",
+            "opens after bonding",
+        ),
+        (
+            from_packing(&dir.path().join("sand_false/results.h5"), true),
+            "preparation.from",
+            "give the results.h5 of a `packing` case",
+        ),
+        (
+            from_packing(&dir.path().join("none.h5"), true),
+            "preparation.from",
+            "cannot open",
+        ),
+    ] {
+        let e = error_of(&text);
+        assert!(e.contains(key) && e.contains(words), "{key}: {e}");
+    }
+    // The unbonded packing takes the case's [bonds].
+    assert!(Case::parse(&from_packing(&plain, true), None).is_ok());
+}

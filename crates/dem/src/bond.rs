@@ -8,6 +8,7 @@
 //! `r_b = λ (r₁ + r₂)/2`. While intact the bond replaces the Hertz contact of the pair;
 //! after a break the pair interacts by Hertz contact only.
 
+use crate::error::DemError;
 use crate::math::{Real, Vec3};
 use crate::rebuild::key;
 use crate::system::DemSystem;
@@ -218,5 +219,34 @@ impl DemSystem {
         self.rebuild();
         self.compute_forces();
         made
+    }
+
+    /// Adds bonds as they are, with their state (a sample read back from a file):
+    /// both particles of each must exist and no pair may be bonded twice.
+    pub fn add_bonds(&mut self, bonds: Vec<Bond>) -> Result<(), DemError> {
+        let mut pairs: std::collections::HashSet<(u64, u64)> =
+            self.bonds.iter().map(|b| key(b.i, b.j)).collect();
+        for b in &bonds {
+            let reason = if self.particles.index_of(b.i).is_none()
+                || self.particles.index_of(b.j).is_none()
+            {
+                "joins a particle id that is not in the sample"
+            } else if b.i == b.j || !pairs.insert(key(b.i, b.j)) {
+                "joins a particle to itself or a pair that is bonded already"
+            } else if !(b.rest_length > 0.0 && b.kn >= 0.0 && b.ks >= 0.0) {
+                "needs a positive rest length and non-negative stiffnesses"
+            } else {
+                continue;
+            };
+            return Err(DemError::InvalidParameter {
+                key: "bonds",
+                value: format!("({}, {})", b.i, b.j),
+                reason: reason.into(),
+            });
+        }
+        self.bonds.extend(bonds);
+        self.rebuild();
+        self.compute_forces();
+        Ok(())
     }
 }

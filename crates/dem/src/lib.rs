@@ -35,7 +35,7 @@ pub use neighbor::NeighborList;
 pub use packing::{
     Compaction, Confinement, Packing, PackingSpec, RadiusDistribution, box_porosity, box_volume,
     compact, generate as generate_packing, generate_observed as generate_packing_observed,
-    random_sample, unbalanced_force_ratio, update_areas,
+    pack_observed, random_sample, unbalanced_force_ratio, update_areas,
 };
 pub use particles::Particles;
 pub use state::DemState;

@@ -231,9 +231,20 @@ pub fn generate(
 pub fn generate_observed(
     spec: &PackingSpec,
     pool: Option<std::sync::Arc<rayon::ThreadPool>>,
+    observe: impl FnMut(u64) -> bool,
+) -> Result<Packing, DemError> {
+    pack_observed(spec, random_sample(spec)?, pool, observe)
+}
+
+/// [`generate_observed`] of given particles (e.g. a sample read back from a file)
+/// instead of a random sample: the box of `spec.origin` and `spec.box_size`, its
+/// compaction (none with `spec.max_steps == 0`) and bonds.
+pub fn pack_observed(
+    spec: &PackingSpec,
+    particles: Particles,
+    pool: Option<std::sync::Arc<rayon::ThreadPool>>,
     mut observe: impl FnMut(u64) -> bool,
 ) -> Result<Packing, DemError> {
-    let particles = random_sample(spec)?;
     let (o, l) = (spec.origin, spec.origin + spec.box_size);
     let wall_material = Material {
         friction: 0.0,

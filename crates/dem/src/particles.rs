@@ -148,6 +148,46 @@ impl Particles {
         id
     }
 
+    /// Adds a particle under a given `id` (a state read back from a file) with its
+    /// mass; at rest, material `material`. Returns its index. Refuses a repeated id and
+    /// a radius or mass that is not positive.
+    pub fn insert(
+        &mut self,
+        id: u64,
+        position: Vec3,
+        radius: Real,
+        mass: Real,
+        material: u16,
+    ) -> Result<usize, String> {
+        if self.index.contains_key(&id) {
+            return Err(format!("particle id {id} repeated"));
+        }
+        if !(radius > 0.0 && radius.is_finite() && mass > 0.0 && mass.is_finite())
+            || !position.iter().all(|x| x.is_finite())
+        {
+            return Err(format!(
+                "particle {id}: radius {radius} m and mass {mass} kg must be positive, the position finite"
+            ));
+        }
+        let i = self.id.len();
+        self.index.insert(id, i);
+        self.id.push(id);
+        self.position.push(position);
+        self.velocity.push(Vec3::zeros());
+        self.angular_velocity.push(Vec3::zeros());
+        self.radius.push(radius);
+        self.mass.push(mass);
+        self.inertia.push(0.4 * mass * radius * radius);
+        self.material.push(material);
+        self.force.push(Vec3::zeros());
+        self.torque.push(Vec3::zeros());
+        self.external_force.push(Vec3::zeros());
+        self.external_torque.push(Vec3::zeros());
+        self.fixed.push(false);
+        self.next = self.next.max(id + 1);
+        Ok(i)
+    }
+
     fn next_id(&mut self) -> u64 {
         let id = self.next;
         self.next += 1;
