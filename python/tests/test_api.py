@@ -277,3 +277,27 @@ def test_a_stopped_run_resumes_bit_for_bit(tmp_path, lbdem_binary):
     assert np.array_equal(whole.fluid()["velocity"], res.fluid()["velocity"])
     with pytest.raises(lbdem.ResumeError, match="no checkpoint"):
         lbdem.run(None, out, progress=False, resume=True)
+
+
+def test_a_sand_case_starts_from_a_packing_made_from_a_dict(tmp_path):
+    packing = {
+        "kind": "packing",
+        "material": {"density": 2650.0, "young": 1e10, "friction": 0.45},
+        "sample": {"count": 110, "radius_min": 4.5e-4, "radius_max": 5.5e-4,
+                   "box": [0.012, 0.005, 0.005]},
+        "compaction": {"stress": 8e5, "confinement": "axial", "tolerance": 0.02},
+    }
+    made = lbdem.run(packing, tmp_path / "sample", progress=False)
+    assert made.summary["box_y_m"] == 0.005 and made.summary["particle_count"] == 110
+    sand = {
+        "kind": "sand_production",
+        "preparation": {"from": str(tmp_path / "sample" / "results.h5")},
+        "domain": {"length": 0.008, "width": 0.005, "outlet_diameter": 0.003},
+        "injection": {"rate": 1.25e-7},
+        "lattice": {"dx": 2.5e-4},
+        "run": {"duration": 0.004},
+    }
+    d = lbdem.Case.from_dict(sand).check()
+    assert d["grains"]["lattice"] == 110
+    with pytest.raises(lbdem.CaseError, match="grains"):
+        lbdem.Case.from_dict({**sand, "grains": {"count": 50}})
