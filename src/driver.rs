@@ -41,6 +41,10 @@ pub struct RunOptions {
     /// of a wall-time budget, or a test of the checkpoints): the run ends interrupted,
     /// with its checkpoint.
     pub stop_at_step: Option<u64>,
+    /// Independent parts of the case to run side by side: the saturations of a
+    /// `relative_permeability` case (`lbdem run --jobs`); 1 by default. The results do
+    /// not depend on it.
+    pub jobs: usize,
 }
 
 /// A run's progress as another thread sees it: steps done of the run's step budget.
@@ -63,6 +67,7 @@ impl RunOptions {
             stop: Arc::default(),
             watch: None,
             stop_at_step: None,
+            jobs: 1,
         }
     }
 }
@@ -220,6 +225,7 @@ fn execute(
         stop: &opts.stop,
         progress: &progress,
         restoring: resumed.is_some(),
+        jobs: opts.jobs,
     })?;
     let results_path = out.file(RESULTS_FILE);
     let (mut results, start, prior) = match resumed {
@@ -486,6 +492,9 @@ pub(crate) fn drive(
             stats.mach = check(model, sums.as_ref())?;
             let obs = model.observe(sums.as_ref(), since)?;
             results.append(model.time(), &obs.row)?;
+            for row in &obs.more_rows {
+                results.append(model.time(), row)?;
+            }
             if schedule.snapshots {
                 model.snapshot(results)?;
             }

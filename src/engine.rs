@@ -24,6 +24,9 @@ pub enum State {
     Held(HeldState),
     /// Two fluid components (Shan–Chen).
     TwoComponent(TwoComponentState),
+    /// Several two-component lattices stepped side by side (a relative-permeability
+    /// run's saturations with `--jobs`), with the steps done together.
+    Lanes(Vec<TwoComponentState>, u64),
 }
 
 /// A [`State`] borrowed from its engine ([`Engine::state_view`]): it serialises exactly
@@ -43,6 +46,8 @@ pub enum StateView<'a> {
     Held(HeldView<'a>),
     /// [`State::TwoComponent`].
     TwoComponent(TwoComponentStateView<'a>),
+    /// [`State::Lanes`].
+    Lanes(Vec<TwoComponentStateView<'a>>, u64),
 }
 
 /// [`CoupledState`] borrowed.
@@ -72,6 +77,7 @@ impl State {
             State::Coupled(_) => "particles in fluid",
             State::Held(_) => "held particles in fluid",
             State::TwoComponent(_) => "two fluid components",
+            State::Lanes(..) => "lanes of two fluid components",
         }
     }
 }
@@ -126,7 +132,7 @@ pub trait Engine: Send + Sync {
     fn import_state(&mut self, state: &State) -> Result<(), RunError>;
 }
 
-fn mismatch(want: &str, got: &State) -> RunError {
+pub(crate) fn mismatch(want: &str, got: &State) -> RunError {
     RunError::State(format!(
         "the state is of {}, this case's engine holds {want}",
         got.name()

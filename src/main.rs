@@ -33,6 +33,10 @@ enum Command {
         /// Worker threads (default: all cores).
         #[arg(long)]
         threads: Option<usize>,
+        /// Saturations of a relative_permeability case to run side by side, sharing the
+        /// threads (default 1: one after another); the curves do not depend on it.
+        #[arg(long, default_value_t = 1)]
+        jobs: usize,
         /// Overwrite an existing output directory; with --resume, resume a checkpoint of
         /// another version or with a changed case.
         #[arg(long)]
@@ -108,6 +112,7 @@ fn main() -> ExitCode {
             out,
             resume,
             threads,
+            jobs,
             force,
             json,
         } => {
@@ -119,6 +124,20 @@ fn main() -> ExitCode {
                 eprintln!("error: --threads must be ≥ 1");
                 return ExitCode::FAILURE;
             }
+            if jobs == 0 {
+                eprintln!("error: --jobs must be ≥ 1");
+                return ExitCode::FAILURE;
+            }
+            if let Some(c) = c
+                .as_ref()
+                .filter(|c| jobs > 1 && c.kind() != "relative_permeability")
+            {
+                eprintln!(
+                    "error: --jobs runs the saturations of a relative_permeability case side by side; this case is kind = \"{}\": leave --jobs out",
+                    c.kind()
+                );
+                return ExitCode::FAILURE;
+            }
             let out = match (&resume, out, &case) {
                 (Some(dir), _, _) => dir.clone(),
                 (None, Some(out), _) => out,
@@ -128,6 +147,7 @@ fn main() -> ExitCode {
             let opts = RunOptions {
                 threads,
                 force,
+                jobs,
                 ..RunOptions::new(out)
             };
             let stop = opts.stop.clone();

@@ -67,6 +67,7 @@ impl Simulation {
             stop,
             progress: &Progress::hidden(),
             restoring: false,
+            jobs: 1,
         })?;
         if stop.load(Ordering::Relaxed) {
             return Err(RunError::Stopped(format!(

@@ -135,6 +135,7 @@ def run(
     progress: bool = True,
     force: bool = False,
     resume: bool = False,
+    jobs: int = 1,
 ) -> Results:
     """Runs `case` into the folder `out` (refused if it exists, unless `force`) with
     the GIL released, and returns its :class:`Results`. With `progress`, a progress
@@ -147,7 +148,10 @@ def run(
     (``out/checkpoint.lbdem``), bit for bit as if it had not stopped; `case` may be
     ``None`` (the checkpoint's case) or must be the checkpoint's case, and a changed
     case or a checkpoint of another version raises :class:`ResumeError` unless
-    `force`."""
+    `force`.
+
+    `jobs` runs the saturations of a ``relative_permeability`` case side by side,
+    sharing the threads (the curves do not depend on it)."""
     inner = None if case is None else _as_case(case)._inner
     if inner is None and not resume:
         raise CaseError("a case is needed (or resume=True to continue the run in out)")
@@ -155,7 +159,7 @@ def run(
     try:
         text = _lbdem.run(inner, os.fspath(out), threads, force,
                           progress and bar is None, None if bar is None else bar.update,
-                          resume)
+                          resume, int(jobs))
     finally:
         if bar is not None:
             bar.close()
@@ -422,6 +426,7 @@ def permeability(
     box_min: Any = (0.0, 0.0, 0.0),
     tau: float = 1.0,
     out: Optional[PathLike] = None,
+    jobs: int = 1,
     **case: Any,
 ) -> Dict[str, Any]:
     """Single-phase permeability of a periodic sphere structure: `structure` is an
@@ -441,7 +446,8 @@ def permeability(
             },
         }
         d.update(case)
-        res = run(Case.from_dict(d), out if out is not None else os.path.join(tmp, "run"), progress=False)
+        res = run(Case.from_dict(d), out if out is not None else os.path.join(tmp, "run"), progress=False,
+                  jobs=jobs)
         return dict(res.summary)
 
 
@@ -462,7 +468,7 @@ def relative_permeability(
     ``sand_production`` ``results.h5`` (or its folder) with `snapshot` (a step,
     ``"first"`` or ``"last"`` of the structures the run wrote). `saturations`: the water
     saturations to run; `contact_angle`: degrees through water (Huang et al. 2007),
-    neutral when None. Extra keyword arguments are case sections (e.g.
+    neutral when None; `jobs`: saturations run side by side. Extra keyword arguments are case sections (e.g.
     ``run={"max_steps": 50000}``, ``two_phase={"tau_oil": 1.3}``). Returns the run's
     summary: ``water_saturation``, ``k_rw``, ``k_ro``, the end points and
     ``absolute_permeability_m2``."""

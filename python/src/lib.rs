@@ -165,7 +165,7 @@ impl PyCase {
 /// called from the calling thread whenever the run's progress moves (for a notebook
 /// progress bar); `progress` draws the terminal bar.
 #[pyfunction]
-#[pyo3(signature = (case, out, threads=None, force=false, progress=true, callback=None, resume=false))]
+#[pyo3(signature = (case, out, threads=None, force=false, progress=true, callback=None, resume=false, jobs=1))]
 fn run(
     py: Python<'_>,
     case: Option<&PyCase>,
@@ -175,13 +175,18 @@ fn run(
     progress: bool,
     callback: Option<Py<PyAny>>,
     resume: bool,
+    jobs: usize,
 ) -> PyResult<String> {
+    if jobs == 0 {
+        return Err(pyo3::exceptions::PyValueError::new_err("jobs must be ≥ 1"));
+    }
     let stop = Arc::new(AtomicBool::new(false));
     let watch = Arc::new(lbdem::RunProgress::default());
     let opts = lbdem::RunOptions {
         threads,
         force,
         progress,
+        jobs,
         stop: stop.clone(),
         watch: Some(watch.clone()),
         ..lbdem::RunOptions::new(out)

@@ -102,6 +102,9 @@ pub struct Build<'a> {
     /// construction (a sample's preparation) may be skipped, as long as the engine
     /// built has the case's shape (lattice, materials, walls).
     pub restoring: bool,
+    /// Independent parts to run side by side (`--jobs`: a relative-permeability run's
+    /// saturations); 1 elsewhere.
+    pub jobs: usize,
 }
 
 /// A built case: an engine and the run hooks of its kind.
@@ -247,6 +250,9 @@ impl Schedule {
 pub struct Observation {
     /// The time-series row: `(column, value)` in SI.
     pub row: Vec<(&'static str, f64)>,
+    /// Further rows at the same time (the lanes of a relative-permeability run with
+    /// `--jobs`), after `row`.
+    pub more_rows: Vec<Vec<(&'static str, f64)>>,
     /// The value whose relative change decides the steady state.
     pub monitor: Option<f64>,
     /// Text for the progress bar (the driver adds the change).

@@ -20,7 +20,7 @@ use crate::case::{
     CheckpointSection, CollisionName, Context, Derived, FluidSection, LatticeSection,
 };
 use crate::driver::RunStats;
-use crate::engine::Engine;
+use crate::engine::{Engine, State, StateView};
 use crate::error::{CaseError, RunError};
 use crate::output::{Column, OutputDir, ResultsFile};
 use crate::units::Units;
@@ -916,6 +916,9 @@ pub struct Point {
     pub converged: bool,
     /// Wall time (s).
     pub wall_s: f64,
+    /// Its place in `relative_permeability.saturations`.
+    #[serde(default)]
+    pub index: usize,
 }
 
 /// What the model keeps beside the lattice (a checkpoint's extra state).
@@ -925,18 +928,120 @@ struct Record {
     k_abs: f64,
     abs_steps: u64,
     abs_converged: bool,
-    /// The saturation being run.
-    index: usize,
-    /// The step at which it started.
-    start: u64,
-    /// Its last `(k_rw, k_ro)`.
-    last: Option<(f64, f64)>,
-    /// Finished points.
+    /// The next saturation no lane has taken.
+    next: usize,
+    /// What each lane runs.
+    lanes: Vec<LaneRecord>,
+    /// Finished points, in the order they finished.
     points: Vec<Point>,
     /// A point finished since the last write.
     unwritten: bool,
     /// Wall time of the finished saturations (s).
     wall_s: f64,
+}
+
+/// The saturation a lane runs.
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
+struct LaneRecord {
+    /// Its index in `relative_permeability.saturations`; none when the lane is done.
+    index: Option<usize>,
+    /// The lane's step at which it started.
+    start: u64,
+    /// Its last `(k_rw, k_ro)`.
+    last: Option<(f64, f64)>,
+}
+
+/// The lattices of a run stepped side by side (`--jobs`): the same structure, each
+/// running one saturation at a time, stepped together in the run's pool (a lane's
+/// own loops share it); a lane with no saturation left idles. Each lane computes what
+/// it would alone, bit for bit (the two-component step does not depend on the threads
+/// it runs on), so the curves do not depend on the jobs. One lane is the plain engine:
+/// its checkpoint is a `State::TwoComponent`.
+struct Lanes {
+    lanes: Vec<TwoComponent>,
+    active: Vec<bool>,
+    steps: u64,
+    pool: Option<std::sync::Arc<rayon::ThreadPool>>,
+}
+
+impl Engine for Lanes {
+    fn advance(&mut self) -> Result<(), RunError> {
+        let (lanes, active) = (&mut self.lanes, &self.active);
+        if lanes.len() == 1 {
+            if active[0] {
+                lanes[0].step();
+            }
+        } else {
+            use rayon::prelude::*;
+            let mut work = || {
+                lanes
+                    .par_iter_mut()
+                    .zip(active.par_iter())
+                    .filter(|(_, on)| **on)
+                    .for_each(|(lane, _)| lane.step())
+            };
+            match &self.pool {
+                Some(p) => p.install(work),
+                None => work(),
+            }
+        }
+        self.steps += 1;
+        Ok(())
+    }
+    fn steps(&self) -> u64 {
+        self.steps
+    }
+    /// The nodes of a lane times the lanes stepped on average, so that the run's MLUPS
+    /// count every lane's updates.
+    fn lattice_nodes(&self) -> Option<usize> {
+        let [nx, ny, nz] = self.lanes[0].dims();
+        let lane_steps: u64 = self.lanes.iter().map(TwoComponent::steps).sum();
+        let mean = lane_steps as f64 / self.steps.max(1) as f64;
+        Some(((nx * ny * nz) as f64 * mean.max(1.0)).round() as usize)
+    }
+    fn export_state(&self) -> State {
+        if self.lanes.len() == 1 {
+            return State::TwoComponent(self.lanes[0].export_state());
+        }
+        State::Lanes(
+            self.lanes.iter().map(TwoComponent::export_state).collect(),
+            self.steps,
+        )
+    }
+    fn state_view(&self) -> StateView<'_> {
+        if self.lanes.len() == 1 {
+            return StateView::TwoComponent(self.lanes[0].state_view());
+        }
+        StateView::Lanes(
+            self.lanes.iter().map(TwoComponent::state_view).collect(),
+            self.steps,
+        )
+    }
+    fn import_state(&mut self, state: &State) -> Result<(), RunError> {
+        let lanes = |n: usize| {
+            RunError::State(format!(
+                "the checkpoint ran {n} saturation(s) at once, this run {}: resume with --jobs {n}",
+                self.lanes.len()
+            ))
+        };
+        match state {
+            State::TwoComponent(t) if self.lanes.len() == 1 => {
+                self.lanes[0].import_state(t).map_err(RunError::State)?;
+                self.steps = self.lanes[0].steps();
+                Ok(())
+            }
+            State::TwoComponent(_) => Err(lanes(1)),
+            State::Lanes(v, steps) if v.len() == self.lanes.len() => {
+                for (lane, t) in self.lanes.iter_mut().zip(v) {
+                    lane.import_state(t).map_err(RunError::State)?;
+                }
+                self.steps = *steps;
+                Ok(())
+            }
+            State::Lanes(v, _) => Err(lanes(v.len())),
+            other => Err(crate::engine::mismatch("two fluid components", other)),
+        }
+    }
 }
 
 impl Kind for RelpermCase {
@@ -1029,22 +1134,52 @@ impl Kind for RelpermCase {
             progress.abs_steps = steps;
             progress.abs_converged = converged;
         }
-        let first = self.relative_permeability.saturations[0];
+        // One lane per job, each starting on the next saturation.
+        let saturations = &self.relative_permeability.saturations;
+        let jobs = env.jobs.clamp(1, saturations.len());
         let fill = filling_order(s.dims, &s.solid);
-        let water = placement(self, s, &fill, first, 0);
-        let mut sim = TwoComponent::new(s.dims, s.solid.clone(), s.params, |i| {
-            densities(&self.two_phase, water[i])
-        });
-        if let Some(p) = env.pool {
-            sim = sim.with_pool(p.clone());
-        }
+        let lanes = (0..jobs)
+            .map(|k| {
+                let water = placement(self, s, &fill, saturations[k], k);
+                let sim = TwoComponent::new(s.dims, s.solid.clone(), s.params, |i| {
+                    densities(&self.two_phase, water[i])
+                });
+                // Side by side, each lane sweeps on a thread of its own (splitting every
+                // lane's sweep over the run's threads as well cost 40% more on 2 cores).
+                if jobs > 1 {
+                    rayon::ThreadPoolBuilder::new()
+                        .num_threads(1)
+                        .build()
+                        .map(|p| sim.with_pool(std::sync::Arc::new(p)))
+                        .map_err(|e| RunError::State(format!("a lane's thread: {e}")))
+                } else {
+                    Ok(match env.pool {
+                        Some(p) => sim.with_pool(p.clone()),
+                        None => sim,
+                    })
+                }
+            })
+            .collect::<Result<Vec<TwoComponent>, RunError>>()?;
+        progress.next = jobs;
+        progress.lanes = (0..jobs)
+            .map(|k| LaneRecord {
+                index: Some(k),
+                ..LaneRecord::default()
+            })
+            .collect();
+        let now = std::time::Instant::now();
         Ok(Box::new(RelpermModel {
             case: self.clone(),
             setup: s.clone(),
-            sim,
+            sim: Lanes {
+                active: vec![true; jobs],
+                lanes,
+                steps: 0,
+                pool: env.pool.cloned(),
+            },
             progress,
             fill,
-            clock: std::time::Instant::now(),
+            clocks: vec![now; jobs],
         }))
     }
 }
@@ -1059,12 +1194,12 @@ fn densities(t: &TwoPhaseSection, phi: f64) -> [f64; 2] {
 struct RelpermModel {
     case: RelpermCase,
     setup: RelpermSetup,
-    sim: TwoComponent,
+    sim: Lanes,
     progress: Record,
     /// The wettability placement's order.
     fill: Filling,
-    /// Since the current saturation (re)started in this process.
-    clock: std::time::Instant,
+    /// Per lane: since its current saturation (re)started in this process.
+    clocks: Vec<std::time::Instant>,
 }
 
 /// The phase field of water at node `i` (0 in bulk oil, 1 in bulk water).
@@ -1089,7 +1224,8 @@ impl RelpermModel {
     /// The water saturation and each phase's permeability (lattice units): the
     /// superficial flux `q_σ = Σ φ_σ u_x / N` of the whole-fluid velocity weighted by
     /// the phase field, and `k_σ = μ_σ q_σ / F = ν_σ q_σ / a`; in node order.
-    fn measure(&self) -> Measure {
+    fn measure(&self, lane: usize) -> Measure {
+        let sim = &self.sim.lanes[lane];
         let t = &self.case.two_phase;
         let n = self.setup.solid.len();
         let (mut q, mut sw, mut umax, mut finite) = ([0.0; 2], 0.0, 0.0f64, true);
@@ -1097,12 +1233,12 @@ impl RelpermModel {
             if self.setup.solid[i] {
                 continue;
             }
-            let (rho, u) = self.sim.velocity(i);
+            let (rho, u) = sim.velocity(i);
             if !(rho.is_finite() && u[0].is_finite() && rho > 0.0) {
                 finite = false;
                 break;
             }
-            let phi = phase(&self.sim, t, i);
+            let phi = phase(sim, t, i);
             q[0] += phi * u[0];
             q[1] += (1.0 - phi) * u[0];
             sw += phi;
@@ -1118,35 +1254,54 @@ impl RelpermModel {
         }
     }
 
-    fn finish_point(&mut self, m: &Measure, converged: bool) {
+    /// Records lane `lane`'s point and starts it on the next saturation no lane has
+    /// taken, or idles it.
+    fn finish_point(&mut self, lane: usize, m: &Measure, converged: bool) {
         let p = &mut self.progress;
-        let target = self.case.relative_permeability.saturations[p.index];
-        let wall = self.clock.elapsed().as_secs_f64();
+        let saturations = &self.case.relative_permeability.saturations;
+        let sim = &mut self.sim.lanes[lane];
+        let record = &mut p.lanes[lane];
+        let Some(index) = record.index else {
+            return;
+        };
+        let wall = self.clocks[lane].elapsed().as_secs_f64();
         p.points.push(Point {
-            target,
+            target: saturations[index],
             s_w: m.s_w,
             k_rw: m.k[0] / p.k_abs,
             k_ro: m.k[1] / p.k_abs,
-            steps: self.sim.steps() - p.start,
+            steps: sim.steps() - record.start,
             converged,
             wall_s: wall,
+            index,
         });
         p.wall_s += wall;
         p.unwritten = true;
-        p.index += 1;
-        p.last = None;
-        p.start = self.sim.steps();
-        if let Some(&next) = self.case.relative_permeability.saturations.get(p.index) {
-            let water = placement(&self.case, &self.setup, &self.fill, next, p.index);
+        record.last = None;
+        record.start = sim.steps();
+        record.index = None;
+        if let Some(&next) = saturations.get(p.next) {
+            let water = placement(&self.case, &self.setup, &self.fill, next, p.next);
             let t = self.case.two_phase.clone();
-            self.sim.initialise(|i| densities(&t, water[i]));
+            sim.initialise(|i| densities(&t, water[i]));
+            record.index = Some(p.next);
+            p.next += 1;
+        } else {
+            self.sim.active[lane] = false;
         }
-        self.clock = std::time::Instant::now();
+        self.clocks[lane] = std::time::Instant::now();
+    }
+
+    /// The finished points in the order of `relative_permeability.saturations`.
+    fn points(&self) -> Vec<Point> {
+        let mut v = self.progress.points.clone();
+        v.sort_by_key(|p| p.index);
+        v
     }
 
     /// Writes the curve so far: `/relative_permeability` and the CSV.
     fn write_curve(&self, results: &ResultsFile) -> Result<(), RunError> {
-        let pts = &self.progress.points;
+        let pts = &self.points();
         let col = |f: fn(&Point) -> f64| pts.iter().map(f).collect::<Vec<f64>>();
         let (target, s_w, k_rw, k_ro) = (
             col(|p| p.target),
@@ -1227,76 +1382,102 @@ impl Model for RelpermModel {
     }
     fn restore_extra(&mut self, bytes: &[u8]) -> Result<(), RunError> {
         self.progress = crate::checkpoint::decode(bytes)?;
-        self.clock = std::time::Instant::now();
+        let now = std::time::Instant::now();
+        self.clocks.fill(now);
+        for (lane, record) in self.progress.lanes.iter().enumerate() {
+            if let Some(on) = self.sim.active.get_mut(lane) {
+                *on = record.index.is_some();
+            }
+        }
+        if self.progress.lanes.len() != self.sim.lanes.len() {
+            return Err(RunError::State(format!(
+                "the checkpoint ran {} saturation(s) at once, this run {}: resume with --jobs {}",
+                self.progress.lanes.len(),
+                self.sim.lanes.len(),
+                self.progress.lanes.len()
+            )));
+        }
         Ok(())
     }
+    /// Each running lane's check: a row of the time series per lane (the first lane's
+    /// is the observation's row, the others follow it at the same time).
     fn observe(&mut self, _: Option<&lbm::FluidSums>, _: u64) -> Result<Observation, RunError> {
-        let m = self.measure();
-        let step = self.sim.steps();
-        if !m.finite {
-            return Err(RunError::Unstable {
-                step,
-                what: "a non-finite or non-positive density".into(),
-                place: "the two-component lattice".into(),
-                hint:
-                    "lower relative_permeability.force_lattice or use the calibrated two_phase set"
-                        .into(),
-            });
-        }
-        let mach = m.max_speed * 3f64.sqrt();
-        if mach > self.case.lattice.max_mach && step - self.progress.start >= RELAX_STEPS {
-            return Err(RunError::Unstable {
-                step,
-                what: format!(
-                    "lattice Mach number {mach:.3} > lattice.max_mach = {}",
-                    self.case.lattice.max_mach
-                ),
-                place: "the two-component lattice".into(),
-                hint: "lower relative_permeability.force_lattice (spurious currents grow with G and the density contrast)".into(),
-            });
-        }
-        let p = &self.progress;
-        let kr = [m.k[0] / p.k_abs, m.k[1] / p.k_abs];
-        let tol = self.case.run.tolerance;
-        let settled = p.last.is_some_and(|(w, o)| {
-            (kr[0] - w).abs() < tol * kr[0].abs().max(0.01)
-                && (kr[1] - o).abs() < tol * kr[1].abs().max(0.01)
-        });
-        let change = p.last.map_or(f64::INFINITY, |(w, o)| {
-            ((kr[0] - w).abs() / kr[0].abs().max(0.01))
-                .max((kr[1] - o).abs() / kr[1].abs().max(0.01))
-        });
-        let index = p.index;
+        let step = Engine::steps(&self.sim);
         let total = self.case.relative_permeability.saturations.len();
-        let row = vec![
-            ("saturation_index", index as f64),
-            ("water_saturation", m.s_w),
-            ("k_rw", kr[0]),
-            ("k_ro", kr[1]),
-            ("change", change),
-            (
-                "max_velocity_m_s",
-                self.setup.units.velocity_to_si(m.max_speed),
-            ),
-        ];
-        let message = format!(
-            "S_w {:.3} ({}/{total}): k_rw {:.4}, k_ro {:.4}, change {change:.1e}",
-            m.s_w,
-            index + 1,
-            kr[0],
-            kr[1]
-        );
-        let budget = step - p.start >= self.case.run.max_steps
-            || self.case.run.max_total_steps.is_some_and(|t| step >= t);
-        self.progress.last = Some((kr[0], kr[1]));
-        if settled || budget {
-            self.finish_point(&m, settled);
+        let mut rows = Vec::new();
+        let mut messages = Vec::new();
+        for lane in 0..self.sim.lanes.len() {
+            let Some(index) = self.progress.lanes[lane].index else {
+                continue;
+            };
+            let m = self.measure(lane);
+            let lane_step = self.sim.lanes[lane].steps();
+            let record = &self.progress.lanes[lane];
+            if !m.finite {
+                return Err(RunError::Unstable {
+                    step,
+                    what: "a non-finite or non-positive density".into(),
+                    place: "the two-component lattice".into(),
+                    hint:
+                        "lower relative_permeability.force_lattice or use the calibrated two_phase set"
+                            .into(),
+                });
+            }
+            let mach = m.max_speed * 3f64.sqrt();
+            if mach > self.case.lattice.max_mach && lane_step - record.start >= RELAX_STEPS {
+                return Err(RunError::Unstable {
+                    step,
+                    what: format!(
+                        "lattice Mach number {mach:.3} > lattice.max_mach = {}",
+                        self.case.lattice.max_mach
+                    ),
+                    place: "the two-component lattice".into(),
+                    hint: "lower relative_permeability.force_lattice (spurious currents grow with G and the density contrast)".into(),
+                });
+            }
+            let k_abs = self.progress.k_abs;
+            let kr = [m.k[0] / k_abs, m.k[1] / k_abs];
+            let tol = self.case.run.tolerance;
+            let settled = record.last.is_some_and(|(w, o)| {
+                (kr[0] - w).abs() < tol * kr[0].abs().max(0.01)
+                    && (kr[1] - o).abs() < tol * kr[1].abs().max(0.01)
+            });
+            let change = record.last.map_or(f64::INFINITY, |(w, o)| {
+                ((kr[0] - w).abs() / kr[0].abs().max(0.01))
+                    .max((kr[1] - o).abs() / kr[1].abs().max(0.01))
+            });
+            rows.push(vec![
+                ("saturation_index", index as f64),
+                ("water_saturation", m.s_w),
+                ("k_rw", kr[0]),
+                ("k_ro", kr[1]),
+                ("change", change),
+                (
+                    "max_velocity_m_s",
+                    self.setup.units.velocity_to_si(m.max_speed),
+                ),
+            ]);
+            messages.push(format!(
+                "S_w {:.3} ({}/{total}): k_rw {:.4}, k_ro {:.4}, change {change:.1e}",
+                m.s_w,
+                index + 1,
+                kr[0],
+                kr[1]
+            ));
+            let budget = lane_step - record.start >= self.case.run.max_steps
+                || self.case.run.max_total_steps.is_some_and(|t| step >= t);
+            self.progress.lanes[lane].last = Some((kr[0], kr[1]));
+            if settled || budget {
+                self.finish_point(lane, &m, settled);
+            }
         }
+        let mut rows = rows.into_iter();
         Ok(Observation {
-            row,
+            row: rows.next().unwrap_or_default(),
+            more_rows: rows.collect(),
             monitor: None,
-            message,
-            done: self.progress.index >= total,
+            message: messages.join(" | "),
+            done: self.progress.points.len() >= total,
         })
     }
     fn snapshot(&mut self, results: &mut ResultsFile) -> Result<(), RunError> {
@@ -1335,20 +1516,18 @@ impl Model for RelpermModel {
             "viscosity_ratio".into(),
             json!((s.params.tau[1] - 0.5) / (s.params.tau[0] - 0.5)),
         );
-        let col = |f: fn(&Point) -> f64| p.points.iter().map(f).collect::<Vec<f64>>();
+        let points = self.points();
+        let col = |f: fn(&Point) -> f64| points.iter().map(f).collect::<Vec<f64>>();
         m.insert("target_saturation".into(), json!(col(|p| p.target)));
         m.insert("water_saturation".into(), json!(col(|p| p.s_w)));
         m.insert("k_rw".into(), json!(col(|p| p.k_rw)));
         m.insert("k_ro".into(), json!(col(|p| p.k_ro)));
         m.insert(
             "converged".into(),
-            json!(p.points.iter().map(|p| p.converged).collect::<Vec<bool>>()),
+            json!(points.iter().map(|p| p.converged).collect::<Vec<bool>>()),
         );
         m.insert("saturations_done".into(), json!(p.points.len()));
-        let e = endpoints(
-            &p.points,
-            self.case.relative_permeability.endpoint_threshold,
-        );
+        let e = endpoints(&points, self.case.relative_permeability.endpoint_threshold);
         let opt = |v: Option<f64>| v.map_or(Value::Null, |x| json!(x));
         m.insert("connate_water_saturation".into(), opt(e.connate_water));
         m.insert("residual_oil_saturation".into(), opt(e.residual_oil));
@@ -1454,6 +1633,7 @@ mod tests {
     #[test]
     fn endpoints_interpolate_between_bracketing_points() {
         let pt = |s_w: f64, k_rw: f64, k_ro: f64| Point {
+            index: 0,
             s_w,
             k_rw,
             k_ro,

@@ -1571,6 +1571,7 @@ pub fn solve_structure(
         stop: &stop,
         progress: &progress,
         restoring: false,
+        jobs: 1,
     })?;
     let (k, steps, converged) = crate::driver::converge(model.as_mut(), &stop)?;
     let units = *model.units().expect("a lattice");
@@ -2285,6 +2286,7 @@ impl Model for SandModel {
         ];
         let done = run.stop_at_steady && tr.steady_at.is_some();
         Ok(Observation {
+            more_rows: Vec::new(),
             row,
             monitor: None,
             message: format!(

@@ -575,6 +575,7 @@ impl Model for SettlingModel {
             && speed < 0.01 * t.max_speed
             && x.z - r < 2.0 * dx;
         Ok(Observation {
+            more_rows: Vec::new(),
             row: vec![
                 ("position_x_m", x.x),
                 ("position_y_m", x.y),

@@ -528,3 +528,68 @@ fn an_unphysical_state_stops_naming_the_particle_and_keeps_the_last_checkpoint()
         "{again}"
     );
 }
+
+/// `--jobs`: a relative-permeability case's saturations run side by side give the
+/// curves of the run one after another, bit for bit, whatever the jobs (more jobs than
+/// saturations included); such a run stopped anywhere resumes as the whole, and it
+/// resumes only with its jobs.
+#[test]
+fn saturations_side_by_side_give_the_same_curves_and_resume_bit_for_bit() {
+    let _io = crate::io_lock();
+    let case = Case::parse(
+        &RELPERM.replace("saturations = [0.4, 0.6]", "saturations = [0.3, 0.5, 0.7]"),
+        None,
+    )
+    .unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let with_jobs = |out: &Path, jobs: usize, threads: usize| RunOptions {
+        jobs,
+        ..opts(out, threads)
+    };
+    let curve = |out: &Path| {
+        let d = datasets(&out.join("results.h5"));
+        let table: Vec<_> = d
+            .into_iter()
+            .filter(|(k, _)| k.starts_with("relative_permeability/"))
+            .collect();
+        let csv = std::fs::read_to_string(out.join("relative_permeability.csv")).unwrap();
+        let s = summary(out);
+        let keys = [
+            "target_saturation",
+            "water_saturation",
+            "k_rw",
+            "k_ro",
+            "converged",
+        ];
+        (table, csv, keys.map(|k| s[k].clone()))
+    };
+    let one = dir.path().join("one");
+    let s1 = lbdem::run(&case, &with_jobs(&one, 1, 2)).unwrap().summary;
+    assert_eq!(s1["saturations_done"], 3);
+    for jobs in [2, 3, 5] {
+        let out = dir.path().join(format!("jobs{jobs}"));
+        let s = lbdem::run(&case, &with_jobs(&out, jobs, 2))
+            .unwrap()
+            .summary;
+        assert_eq!(curve(&out), curve(&one), "--jobs {jobs}");
+        // Side by side, the run takes fewer steps of its own.
+        assert!(s["steps"].as_u64() < s1["steps"].as_u64(), "{s:?}");
+    }
+    let whole = dir.path().join("jobs2");
+    let part = dir.path().join("part");
+    let stopped = lbdem::run(
+        &case,
+        &RunOptions {
+            stop_at_step: Some(437),
+            ..with_jobs(&part, 2, 2)
+        },
+    )
+    .unwrap();
+    assert_eq!(stopped.summary["checkpoint_step"], 437);
+    let e = lbdem::resume(None, &opts(&part, 1))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("--jobs 2"), "{e}");
+    lbdem::resume(None, &with_jobs(&part, 2, 1)).unwrap();
+    assert_same_run(&whole, &part, "relative_permeability, --jobs 2");
+}
