@@ -301,3 +301,16 @@ def test_a_sand_case_starts_from_a_packing_made_from_a_dict(tmp_path):
     assert d["grains"]["lattice"] == 110
     with pytest.raises(lbdem.CaseError, match="grains"):
         lbdem.Case.from_dict({**sand, "grains": {"count": 50}})
+
+
+def test_saturations_side_by_side_give_the_same_curves(tmp_path):
+    slit = {"kind": "relative_permeability", "lattice": {"dx": 1e-5},
+            "structure": {"type": "slit", "height": 1.6e-4},
+            "relative_permeability": {"saturations": [0.3, 0.5, 0.7]},
+            "run": {"check_interval": 100, "max_steps": 300}}
+    one = lbdem.run(slit, tmp_path / "one", progress=False)
+    two = lbdem.run(slit, tmp_path / "two", progress=False, jobs=2)
+    assert two.summary["k_rw"] == one.summary["k_rw"] and two.summary["k_ro"] == one.summary["k_ro"]
+    assert two.summary["steps"] < one.summary["steps"]
+    with pytest.raises(ValueError, match="jobs"):
+        lbdem.run(slit, tmp_path / "none", progress=False, jobs=0)

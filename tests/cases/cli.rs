@@ -179,4 +179,22 @@ fn the_cli_refuses_bad_files_and_huge_lattices_with_a_message() {
             assert!(!dir.path().join("never").exists());
         }
     }
+    // --jobs is for the saturations of a relative-permeability case, and at least 1.
+    let case = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("examples/permeability_sc_array.toml");
+    for (jobs, expect) in [
+        ("2", "--jobs runs the saturations"),
+        ("0", "--jobs must be ≥ 1"),
+    ] {
+        let out = lbdem()
+            .args(["run", "--jobs", jobs, "--out"])
+            .arg(dir.path().join("never"))
+            .arg(&case)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "--jobs {jobs}: {err}");
+        assert!(err.contains(expect), "--jobs {jobs}: {err}");
+        assert!(!dir.path().join("never").exists());
+    }
 }
