@@ -167,6 +167,34 @@ fn stiff_bonds_prepare_and_inject_at_the_step_they_allow() {
     assert_eq!(s["interrupted"], false);
 }
 
+/// `outlet.opens = "bonded"`: the hole opens once the sample is cemented, and the
+/// release of its stored stress over the hole happens in the damped bonded settling,
+/// not in the injection (where, before 2026-12-20, it stopped the run in its first
+/// lattice step: grains bursting out at 0.5–1.2 Δx per step).
+#[test]
+fn a_hole_opened_after_bonding_releases_the_sample_before_the_injection() {
+    let _io = crate::io_lock();
+    let text = with(
+        "\n[outlet]\nopens = \"bonded\"\n",
+        &[("duration = 0.004", "duration = 0.001")],
+    );
+    let case = Case::parse(&text, None).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let s = crate::run_in(&case, &dir.path().join("out"), 2);
+    let n = |k: &str| s[k].as_f64().unwrap_or_else(|| panic!("{k}: {:?}", s[k]));
+    eprintln!(
+        "opens = bonded: {} of {} bonds broke in the settling, {} grains lost, {} steps",
+        s["preparation_broken_bonds"], s["bond_count"], s["preparation_lost_grains"], s["steps"]
+    );
+    assert!(
+        n("preparation_broken_bonds") > 0.0,
+        "the release broke no bond"
+    );
+    assert_eq!(s["interrupted"], false);
+    // Every lattice step of the injection ran.
+    assert_eq!(n("steps"), (0.001 / n("dt_s")).ceil(), "{s:#?}");
+}
+
 #[test]
 fn bad_sand_cases_are_refused_naming_the_key_and_the_fix() {
     // The sample does not fit in the domain.

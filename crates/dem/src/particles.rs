@@ -131,20 +131,7 @@ impl Particles {
     pub fn add(&mut self, position: Vec3, radius: Real, density: Real, material: u16) -> u64 {
         let id = self.next_id();
         let mass = density * 4.0 / 3.0 * std::f64::consts::PI * radius.powi(3);
-        self.index.insert(id, self.id.len());
-        self.id.push(id);
-        self.position.push(position);
-        self.velocity.push(Vec3::zeros());
-        self.angular_velocity.push(Vec3::zeros());
-        self.radius.push(radius);
-        self.mass.push(mass);
-        self.inertia.push(0.4 * mass * radius * radius);
-        self.material.push(material);
-        self.force.push(Vec3::zeros());
-        self.torque.push(Vec3::zeros());
-        self.external_force.push(Vec3::zeros());
-        self.external_torque.push(Vec3::zeros());
-        self.fixed.push(false);
+        self.push(id, position, radius, mass, material);
         id
     }
 
@@ -169,6 +156,12 @@ impl Particles {
                 "particle {id}: radius {radius} m and mass {mass} kg must be positive, the position finite"
             ));
         }
+        self.next = self.next.max(id + 1);
+        Ok(self.push(id, position, radius, mass, material))
+    }
+
+    /// Appends a particle at rest; returns its index.
+    fn push(&mut self, id: u64, position: Vec3, radius: Real, mass: Real, material: u16) -> usize {
         let i = self.id.len();
         self.index.insert(id, i);
         self.id.push(id);
@@ -184,8 +177,7 @@ impl Particles {
         self.external_force.push(Vec3::zeros());
         self.external_torque.push(Vec3::zeros());
         self.fixed.push(false);
-        self.next = self.next.max(id + 1);
-        Ok(i)
+        i
     }
 
     fn next_id(&mut self) -> u64 {
