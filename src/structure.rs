@@ -68,18 +68,24 @@ pub fn parse_csv(text: &str) -> Result<Vec<Sphere>, String> {
     Ok(out)
 }
 
+/// Dataset `name` of `file` (read from `path`), flat.
+#[cfg(feature = "hdf5")]
+fn read_dataset<T: hdf5::H5Type>(
+    file: &hdf5::File,
+    path: &Path,
+    name: &str,
+) -> Result<Vec<T>, String> {
+    file.dataset(name)
+        .and_then(|d| d.read_raw())
+        .map_err(|e| format!("{}: /{name}: {e}", path.display()))
+}
+
 #[cfg(feature = "hdf5")]
 fn read_h5(path: &Path) -> Result<Vec<Sphere>, String> {
     let file =
         hdf5::File::open(path).map_err(|e| format!("cannot open {}: {e}", path.display()))?;
-    let pos: Vec<f64> = file
-        .dataset("particles/position")
-        .and_then(|d| d.read_raw())
-        .map_err(|e| format!("{}: /particles/position: {e}", path.display()))?;
-    let rad: Vec<f64> = file
-        .dataset("particles/radius")
-        .and_then(|d| d.read_raw())
-        .map_err(|e| format!("{}: /particles/radius: {e}", path.display()))?;
+    let pos: Vec<f64> = read_dataset(&file, path, "particles/position")?;
+    let rad: Vec<f64> = read_dataset(&file, path, "particles/radius")?;
     if pos.len() != 3 * rad.len() {
         return Err(format!(
             "{}: /particles/position is not (N, 3) for N radii",
@@ -144,16 +150,8 @@ pub fn read_dem_sample(path: &Path) -> Result<DemSample, String> {
             .map_err(|e| format!("{}: the attribute {name}: {e}", path.display()))
     };
     let has = |name: &str| file.link_exists(name);
-    let f64s = |name: &str| -> Result<Vec<f64>, String> {
-        file.dataset(name)
-            .and_then(|d| d.read_raw())
-            .map_err(|e| format!("{}: /{name}: {e}", path.display()))
-    };
-    let u64s = |name: &str| -> Result<Vec<u64>, String> {
-        file.dataset(name)
-            .and_then(|d| d.read_raw())
-            .map_err(|e| format!("{}: /{name}: {e}", path.display()))
-    };
+    let f64s = |name: &str| read_dataset::<f64>(&file, path, name);
+    let u64s = |name: &str| read_dataset::<u64>(&file, path, name);
     let triples = |name: &str, n: usize| -> Result<Vec<[f64; 3]>, String> {
         let v = f64s(name)?;
         if v.len() != 3 * n {
@@ -222,10 +220,7 @@ pub fn read_dem_sample(path: &Path) -> Result<DemSample, String> {
         } else {
             vec![[0.0; 3]; m]
         };
-        let intact: Vec<u8> = file
-            .dataset("bonds/intact")
-            .and_then(|d| d.read_raw())
-            .map_err(|e| format!("{}: /bonds/intact: {e}", path.display()))?;
+        let intact: Vec<u8> = read_dataset(&file, path, "bonds/intact")?;
         same("bonds/intact", intact.len(), m)?;
         for k in 0..m {
             bonds.push(dem::Bond {

@@ -113,6 +113,17 @@ pub(crate) fn validate_compaction(
 }
 
 impl BondsSection {
+    /// The bond parameters, with `default_modulus` when `modulus` is not given.
+    pub(crate) fn params(&self, default_modulus: f64) -> dem::BondParams {
+        dem::BondParams {
+            tensile_strength: self.tensile_strength,
+            shear_strength: self.shear_strength.unwrap_or(self.tensile_strength),
+            modulus: self.modulus.unwrap_or(default_modulus),
+            stiffness_ratio: self.stiffness_ratio,
+            radius_multiplier: self.radius_multiplier,
+        }
+    }
+
     /// A positive strength and, when given, a positive modulus.
     pub(crate) fn validate(&self, ctx: &Context) -> Result<(), CaseError> {
         if !(self.tensile_strength > 0.0) {
@@ -206,14 +217,10 @@ impl PackingCase {
             dt_fraction: self.compaction.dt_fraction,
             max_steps: self.compaction.max_steps,
             bonds: self.bonds.as_ref().map(|b| {
-                let params = dem::BondParams {
-                    tensile_strength: b.tensile_strength,
-                    shear_strength: b.shear_strength.unwrap_or(b.tensile_strength),
-                    modulus: b.modulus.unwrap_or(self.material.young),
-                    stiffness_ratio: b.stiffness_ratio,
-                    radius_multiplier: b.radius_multiplier,
-                };
-                (params, b.gap.unwrap_or(1e-3 * s.radius_min))
+                (
+                    b.params(self.material.young),
+                    b.gap.unwrap_or(1e-3 * s.radius_min),
+                )
             }),
         }
     }

@@ -952,8 +952,8 @@ struct LaneRecord {
 }
 
 /// The lattices of a run stepped side by side (`--jobs`): the same structure, each
-/// running one saturation at a time, stepped together in the run's pool (a lane's
-/// own loops share it); a lane with no saturation left idles. Each lane computes what
+/// running one saturation at a time, stepped together in the run's pool, each lane's
+/// sweep on a thread of its own; a lane with no saturation left idles. Each lane computes what
 /// it would alone, bit for bit (the two-component step does not depend on the threads
 /// it runs on), so the curves do not depend on the jobs. One lane is the plain engine:
 /// its checkpoint is a `State::TwoComponent`.
@@ -1018,12 +1018,7 @@ impl Engine for Lanes {
         )
     }
     fn import_state(&mut self, state: &State) -> Result<(), RunError> {
-        let lanes = |n: usize| {
-            RunError::State(format!(
-                "the checkpoint ran {n} saturation(s) at once, this run {}: resume with --jobs {n}",
-                self.lanes.len()
-            ))
-        };
+        let lanes = |n: usize| other_jobs(n, self.lanes.len());
         match state {
             State::TwoComponent(t) if self.lanes.len() == 1 => {
                 self.lanes[0].import_state(t).map_err(RunError::State)?;
@@ -1042,6 +1037,13 @@ impl Engine for Lanes {
             other => Err(crate::engine::mismatch("two fluid components", other)),
         }
     }
+}
+
+/// A checkpoint of `checkpoint` lanes resumed with `run` of them.
+fn other_jobs(checkpoint: usize, run: usize) -> RunError {
+    RunError::State(format!(
+        "the checkpoint ran {checkpoint} saturation(s) at once, this run {run}: resume with --jobs {checkpoint}"
+    ))
 }
 
 impl Kind for RelpermCase {
@@ -1382,21 +1384,14 @@ impl Model for RelpermModel {
     }
     fn restore_extra(&mut self, bytes: &[u8]) -> Result<(), RunError> {
         self.progress = crate::checkpoint::decode(bytes)?;
-        let now = std::time::Instant::now();
-        self.clocks.fill(now);
-        for (lane, record) in self.progress.lanes.iter().enumerate() {
-            if let Some(on) = self.sim.active.get_mut(lane) {
-                *on = record.index.is_some();
-            }
+        let lanes = &self.progress.lanes;
+        if lanes.len() != self.sim.lanes.len() {
+            return Err(other_jobs(lanes.len(), self.sim.lanes.len()));
         }
-        if self.progress.lanes.len() != self.sim.lanes.len() {
-            return Err(RunError::State(format!(
-                "the checkpoint ran {} saturation(s) at once, this run {}: resume with --jobs {}",
-                self.progress.lanes.len(),
-                self.sim.lanes.len(),
-                self.progress.lanes.len()
-            )));
+        for (on, record) in self.sim.active.iter_mut().zip(lanes) {
+            *on = record.index.is_some();
         }
+        self.clocks.fill(std::time::Instant::now());
         Ok(())
     }
     /// Each running lane's check: a row of the time series per lane (the first lane's

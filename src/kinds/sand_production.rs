@@ -12,7 +12,7 @@ use std::sync::atomic::Ordering;
 
 use coupling::{CoupledSystem, Coupler, CouplerParams};
 use dem::math::Vec3;
-use dem::{BondParams, Compaction, Confinement, DemSystem, Servo};
+use dem::{Compaction, Confinement, DemSystem, Servo};
 use lbm::{Face, Geometry, Node};
 use serde::Deserialize;
 use serde_json::{Map, Value, json};
@@ -599,8 +599,13 @@ pub struct ImportedSample {
     pub lo: Vec3,
     /// The upper corner (m).
     pub hi: Vec3,
+}
+
+impl ImportedSample {
     /// Whether it has intact bonds (they are kept as they are).
-    pub bonded: bool,
+    pub fn bonded(&self) -> bool {
+        self.sample.bonds.iter().any(|b| b.intact)
+    }
 }
 
 /// How much narrower than `domain.width` a packing's cross-section may be (relative):
@@ -749,16 +754,6 @@ pub struct SandSetup {
 }
 
 impl SandProductionCase {
-    fn bond_params(b: &BondsSection) -> BondParams {
-        BondParams {
-            tensile_strength: b.tensile_strength,
-            shear_strength: b.shear_strength.unwrap_or(b.tensile_strength),
-            modulus: b.modulus.unwrap_or(DEFAULT_BOND_MODULUS),
-            stiffness_ratio: b.stiffness_ratio,
-            radius_multiplier: b.radius_multiplier,
-        }
-    }
-
     /// The sample of `preparation.from`, with the grains and bonds it brings: checked
     /// against the case (a packing's file, a box that fills the cross-section, no keys
     /// that would contradict it).
@@ -870,8 +865,7 @@ impl SandProductionCase {
             restitution: m.restitution,
             rolling_friction: m.rolling_friction,
         };
-        let bonded = sample.bonds.iter().any(|b| b.intact);
-        let bonds = if bonded {
+        let bonds = if sample.bonds.iter().any(|b| b.intact) {
             if ctx.value("bonds").is_some() {
                 return Err(ctx.invalid(
                     "bonds",
@@ -896,7 +890,6 @@ impl SandProductionCase {
                 sample,
                 lo,
                 hi,
-                bonded,
             },
             grains,
             bonds,
@@ -1134,7 +1127,7 @@ impl SandProductionCase {
         };
         let m = g.material();
         let rayleigh_dt = dem::rayleigh_time_step(g.radius_min, &m);
-        let bp = Self::bond_params(&bonds);
+        let bp = bonds.params(DEFAULT_BOND_MODULUS);
         // The bonds' step before they are made: a grain with BONDS_PER_GRAIN bonds of
         // the stiffest lone-pair mode among the extreme radii (the run computes it from
         // the bonds it made: DemSystem::bond_time_step).
@@ -1283,7 +1276,7 @@ impl SandProductionCase {
             Some((s.units.dt / s.substeps as f64, "s")),
             None,
         );
-        let bp = Self::bond_params(&s.bonds);
+        let bp = s.bonds.params(DEFAULT_BOND_MODULUS);
         let strength = bp.tensile_strength * bp.area(r, r);
         // Kozeny–Carman drag per grain in the bulk: Δp/L · V / (1 − φ).
         let phi = POROSITY_ESTIMATE;
@@ -1639,19 +1632,20 @@ impl SandProductionCase {
         // A resumed run imports the prepared sample: generate it, but no compaction.
         let max_steps = if env.restoring { 0 } else { c.max_steps };
         let imported = s.imported.as_deref();
-        // Where the read sample goes: its x_max face on the outlet plane, centred in y
-        // and z.
-        let shift = imported.map(|i| {
+        // A read sample and where it goes: its x_max face on the outlet plane, centred
+        // in y and z.
+        let placed = imported.map(|i| {
             let ext = i.hi - i.lo;
-            Vec3::new(
+            let shift = Vec3::new(
                 len - i.hi.x,
                 0.5 * (w - ext.y) - i.lo.y,
                 0.5 * (w - ext.z) - i.lo.z,
-            )
+            );
+            (i, shift)
         });
-        let (origin, box_size) = match (imported, shift) {
-            (Some(i), Some(d)) => (i.lo + d, i.hi - i.lo),
-            _ => (
+        let (origin, box_size) = match placed {
+            Some((i, shift)) => (i.lo + shift, i.hi - i.lo),
+            None => (
                 Vec3::new(len - s.loose_length, 0.0, 0.0),
                 Vec3::new(s.loose_length, w, w),
             ),
@@ -1680,21 +1674,20 @@ impl SandProductionCase {
             interrupted = env.stop.load(Ordering::Relaxed);
             !interrupted
         };
-        let packing = match (imported, shift) {
-            (Some(i), Some(d)) => {
-                let particles = imported_particles(i, d)?;
+        let packing = match placed {
+            Some((i, shift)) => {
+                let particles = imported_particles(i, shift)?;
                 dem::pack_observed(&spec, particles, env.pool.cloned(), observe)?
             }
-            _ => dem::generate_packing_observed(&spec, env.pool.cloned(), observe)?,
+            None => dem::generate_packing_observed(&spec, env.pool.cloned(), observe)?,
         };
         // A read sample had its first stage in its own case.
         let axial_steps = packing.steps;
         let axial_settled = packing.settled || imported.is_some();
         let mut sys = packing.system;
-        let bonded = imported.is_some_and(|i| i.bonded);
-        if let Some(i) = imported.filter(|i| i.bonded) {
+        let bonded = imported.is_some_and(ImportedSample::bonded);
+        if let Some(i) = imported.filter(|i| i.bonded()) {
             sys.add_bonds(i.sample.bonds.clone())?;
-            sys.params.dt = sys.params.dt.min(sys.bond_time_step());
         }
         // Stage 2: the three axes to the confining stress; stage 3, after bonding: the
         // same again, so that the bonds take over the contacts' load (a bond replaces
@@ -1723,8 +1716,10 @@ impl SandProductionCase {
                 bonds = sys.bonds.iter().filter(|b| b.intact).count();
                 continue;
             }
-            if k == 1 && !bonded {
-                bonds = sys.bond_touching(&Self::bond_params(&s.bonds), gap);
+            if k == 1 {
+                if !bonded {
+                    bonds = sys.bond_touching(&s.bonds.params(DEFAULT_BOND_MODULUS), gap);
+                }
                 // The bonded sample settles at a step the bonds allow too (stiff bonds
                 // would blow up at the compaction's fraction of the Rayleigh step).
                 sys.params.dt = sys.params.dt.min(sys.bond_time_step());
