@@ -60,6 +60,7 @@ fn main() {
     );
     let (mut plain, mut mapped, mut swept, mut reduced, mut dem_t, mut whole) =
         (vec![], vec![], vec![], vec![], vec![], vec![]);
+    let (mut full_map, mut remapped, mut maps) = (vec![], 0usize, 0usize);
     let (mut f, mut t) = (Vec::new(), Vec::new());
     for _ in 0..reps {
         let a = Instant::now();
@@ -73,6 +74,8 @@ fn main() {
             let a = Instant::now();
             pool.install(|| sys.coupler.map(&sys.dem.particles));
             let b = Instant::now();
+            remapped += sys.coupler.remapped_planes();
+            maps += sys.coupler.plane_count();
             sys.lbm.step_with(sys.coupler.cells_mut());
             let c = Instant::now();
             let n = sys.dem.particles.len();
@@ -89,6 +92,14 @@ fn main() {
             td += (e - d).as_secs_f64();
         }
         mapped.push(tm / steps as f64);
+        // The same update with every plane covered anew (what it was before coverings
+        // were kept: `coupling.map_grid`).
+        let a = Instant::now();
+        for _ in 0..steps {
+            sys.coupler.forget_coverings();
+            pool.install(|| sys.coupler.map(&sys.dem.particles));
+        }
+        full_map.push(a.elapsed().as_secs_f64() / steps as f64);
         swept.push(ts / steps as f64);
         reduced.push(tr / steps as f64);
         dem_t.push(td / steps as f64);
@@ -112,10 +123,15 @@ fn main() {
         1e3 * tp,
         nodes / tp / 1e6
     );
+    let tf = median(full_map);
     println!(
-        "solid-fraction update   {:9.2} ms  ({:.2}× plain)",
+        "solid-fraction update   {:9.2} ms  ({:.2}× plain; {:.1}% of the planes covered anew, map_grid {} Δx; every plane anew {:.2} ms, {:.2}× plain)",
         1e3 * tm,
-        tm / tp
+        tm / tp,
+        100.0 * remapped as f64 / maps as f64,
+        sys.coupler.params().map_grid,
+        1e3 * tf,
+        tf / tp
     );
     println!(
         "coupled sweep           {:9.2} ms  ({:.2}× plain)",

@@ -255,6 +255,10 @@ pub struct CouplingSection {
     /// Largest displacement of a particle per lattice step (Δx); 0.5.
     #[serde(default = "d_max_disp")]
     pub max_displacement: f64,
+    /// Spacing (Δx) of the grid the particles' centres are rounded to for the mapping;
+    /// a plane is covered anew only when one of its particles' rounded centres moves.
+    /// The kind's default when absent (0: exact, except `sand_production`).
+    pub map_grid: Option<f64>,
 }
 
 fn d_depth() -> u32 {
@@ -272,6 +276,7 @@ impl Default for CouplingSection {
             depth: d_depth(),
             substeps: None,
             max_displacement: d_max_disp(),
+            map_grid: None,
         }
     }
 }
@@ -305,6 +310,11 @@ impl CouplingSection {
             SurfacePointName::Node => SurfacePoint::Node,
             SurfacePointName::Centroid => SurfacePoint::Centroid,
         }
+    }
+
+    /// `coupling.map_grid`, or the kind's `default` when absent.
+    pub fn map_grid(&self, default: f64) -> f64 {
+        self.map_grid.unwrap_or(default)
     }
 
     /// The coupling crate's weighting.
@@ -359,6 +369,16 @@ impl CouplingSection {
                 "coupling.max_displacement",
                 self.max_displacement.to_string(),
                 "must be in (0, 1] lattice spacings per lattice step".into(),
+            ));
+        }
+        if let Some(g) = self.map_grid
+            && !(0.0..=0.1).contains(&g)
+        {
+            return Err(ctx.invalid(
+                "coupling.map_grid",
+                g.to_string(),
+                "must be in [0, 0.1] lattice spacings (0 maps every particle where it is; a grid moves a centre by up to half its spacing per axis)"
+                    .into(),
             ));
         }
         Ok(())

@@ -233,6 +233,7 @@ impl Kind for FixedSphereDragCase {
                 weighting: self.coupling.weighting(),
                 surface_point: self.coupling.surface_point(),
                 depth: self.coupling.depth,
+                map_grid: self.coupling.map_grid(0.0),
                 periodic: [true; 3],
                 origin: [0.5 * units.dx; 3],
             },

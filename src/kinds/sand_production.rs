@@ -674,6 +674,10 @@ fn d_bonds() -> BondsSection {
     }
 }
 
+/// `coupling.map_grid` of this kind (Δx): docs/sand_production.md, "Covering only what
+/// moved".
+const MAP_GRID: f64 = 0.01;
+
 /// The default bond modulus E_b (Pa): a bond of two 1 mm grains is then 1.5–2.4× as
 /// stiff as the Hertz contact it replaces at 3–0.8 MPa (docs/sand_production.md).
 pub const DEFAULT_BOND_MODULUS: f64 = 1e9;
@@ -1436,6 +1440,7 @@ impl Kind for SandProductionCase {
                 weighting: self.coupling.weighting(),
                 surface_point: self.coupling.surface_point(),
                 depth: self.coupling.depth,
+                map_grid: self.coupling.map_grid(MAP_GRID),
                 periodic: [false, !walled, !walled],
                 origin: [-0.5 * dx, (0.5 - side) * dx, (0.5 - side) * dx],
             },

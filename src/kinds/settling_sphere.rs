@@ -415,6 +415,7 @@ impl Kind for SettlingSphereCase {
                 weighting: self.coupling.weighting(),
                 surface_point: self.coupling.surface_point(),
                 depth: self.coupling.depth,
+                map_grid: self.coupling.map_grid(0.0),
                 periodic: [false, !boxed, !boxed],
                 origin: s.origin,
             },

@@ -25,6 +25,12 @@ pub struct CouplerParams {
     pub periodic: [bool; 3],
     /// SI position of the centre of node (0, 0, 0) (m).
     pub origin: [f64; 3],
+    /// Spacing (Δx) of the grid the particles' centres are rounded to before they are
+    /// mapped; 0 (default) maps them where they are. A plane is covered anew only when
+    /// the rounded centre of a particle it holds has changed (or the particles it holds
+    /// have); otherwise only its cells' surface velocities are refreshed. The cells are
+    /// a function of the particles alone, whatever was mapped before (docs/model.md §4).
+    pub map_grid: f64,
 }
 
 impl Default for CouplerParams {
@@ -35,6 +41,7 @@ impl Default for CouplerParams {
             depth: 1,
             periodic: [true; 3],
             origin: [0.0; 3],
+            map_grid: 0.0,
         }
     }
 }
@@ -54,6 +61,13 @@ pub struct Coupler {
     params: CouplerParams,
     cells: SolidCells,
     pub(crate) planes: Vec<Plane>,
+    /// Ids and mapped centres of the particles at the last [`Coupler::bin`], and which
+    /// of them have changed since the one before.
+    ids: Vec<u64>,
+    centres: Vec<[f64; 3]>,
+    moved: Vec<bool>,
+    /// Planes covered anew by the last map or step.
+    remapped: usize,
 }
 
 impl Coupler {
@@ -66,7 +80,31 @@ impl Coupler {
             params,
             cells: SolidCells::new(dims),
             planes: vec![Plane::default(); dims[2]],
+            ids: Vec::new(),
+            centres: Vec::new(),
+            moved: Vec::new(),
+            remapped: 0,
         }
+    }
+
+    /// How many planes the last [`Coupler::map`] or [`Coupler::step`] covered anew (the
+    /// others only had their surface velocities refreshed), of [`Coupler::plane_count`].
+    pub fn remapped_planes(&self) -> usize {
+        self.remapped
+    }
+
+    /// Makes the next [`Coupler::map`] or [`Coupler::step`] cover every plane anew, as
+    /// a new coupler would (the same cells: a covering is kept only where it would be
+    /// the same); for timing the whole covering.
+    pub fn forget_coverings(&mut self) {
+        for plane in &mut self.planes {
+            plane.covered = false;
+        }
+    }
+
+    /// The number of planes (z) of the lattice.
+    pub fn plane_count(&self) -> usize {
+        self.planes.len()
     }
 
     /// The settings.
@@ -153,27 +191,16 @@ impl Coupler {
     }
 
     /// Bins the particles by the planes they overlap (|z − c| < r + 1 bounds every
-    /// covered cell, see `Plane::map`), in index order; returns what covering a plane
-    /// needs.
+    /// covered cell, see `Plane::map`), in index order, at their mapped centres; marks
+    /// the planes to cover anew (a particle of the plane whose id or mapped centre
+    /// changed, or another bin); returns what covering a plane needs.
     fn bin<'a>(&mut self, particles: &'a Particles) -> Fill<'a> {
         let dims = self.dims.map(|n| n as i64);
-        let (dx, origin) = (self.units.dx, self.params.origin);
-        for plane in &mut self.planes {
-            plane.bin.clear();
-        }
-        for p in 0..particles.len() {
-            let c = lattice_position(&particles.position[p], origin, dx);
-            let r = particles.radius[p] / dx;
-            for k in ceil_i64(c[2] - r - 1.0)..=floor_i64(c[2] + r + 1.0) {
-                if let Some(kz) = wrap(k, dims[2], self.params.periodic[2]) {
-                    self.planes[kz as usize].bin.push((p as u32, k));
-                }
-            }
-        }
-        Fill {
+        let fill = Fill {
             particles,
             units: self.units,
-            origin,
+            origin: self.params.origin,
+            grid: self.params.map_grid,
             depth: self.params.depth,
             context: MapContext {
                 dims,
@@ -182,7 +209,41 @@ impl Coupler {
                 weighting: self.params.weighting,
                 point: self.params.surface_point,
             },
+        };
+        let n = particles.len();
+        self.moved.clear();
+        self.moved.resize(n, true);
+        self.ids.resize(n, u64::MAX);
+        self.centres.resize(n, [f64::NAN; 3]);
+        for p in 0..n {
+            let c = fill.centre(p);
+            let id = particles.id[p];
+            // NaN never equals itself: a new index always counts as moved.
+            self.moved[p] = self.ids[p] != id || self.centres[p] != c;
+            self.ids[p] = id;
+            self.centres[p] = c;
         }
+        for plane in &mut self.planes {
+            std::mem::swap(&mut plane.bin, &mut plane.last_bin);
+            plane.bin.clear();
+        }
+        for p in 0..n {
+            let c = self.centres[p];
+            let r = particles.radius[p] / self.units.dx;
+            for k in ceil_i64(c[2] - r - 1.0)..=floor_i64(c[2] + r + 1.0) {
+                if let Some(kz) = wrap(k, dims[2], self.params.periodic[2]) {
+                    self.planes[kz as usize].bin.push((p as u32, k));
+                }
+            }
+        }
+        self.remapped = 0;
+        for plane in &mut self.planes {
+            plane.remap = !plane.covered
+                || plane.bin != plane.last_bin
+                || plane.bin.iter().any(|&(p, _)| self.moved[p as usize]);
+            self.remapped += usize::from(plane.remap);
+        }
+        fill
     }
 
     /// The solid fraction of every node (x fastest), 0 where no particle is.
@@ -428,6 +489,103 @@ mod tests {
                 tr[i]
             );
         }
+    }
+
+    /// Nodes, weights and velocities of every cell, as bits.
+    fn covering(c: &Coupler) -> Vec<(u32, u64, [u64; 3])> {
+        let cells = c.cells();
+        cells
+            .nodes()
+            .zip(cells.weights())
+            .zip(cells.velocities())
+            .map(|((n, b), v)| (n, b.to_bits(), v.map(f64::to_bits)))
+            .collect()
+    }
+
+    #[test]
+    fn a_kept_covering_is_the_covering_made_anew_bit_for_bit() {
+        // One coupler kept over the steps (planes whose particles did not move only
+        // refresh their velocities) against a new coupler at every step: the same
+        // cells, weights, velocities, fractions and forces to the last bit — with some
+        // spheres still and some moving, every velocity changing, a sphere removed
+        // and one added, on the exact centres and on a rounding grid.
+        let units = LATTICE_UNITS;
+        let n = SEAM_N;
+        for grid in [0.0, 0.05] {
+            let params = CouplerParams {
+                map_grid: grid,
+                ..CouplerParams::default()
+            };
+            let mut p = seam_spheres();
+            p.add(Vec3::new(8.0, 3.0, 3.0), 1.5, 1.0, 0);
+            let mut kept = Coupler::new([n; 3], units, 0.8, params);
+            let mut kept_solver = swirling_solver([1e-5, 0.0, 0.0]);
+            let mut fresh_solver = swirling_solver([1e-5, 0.0, 0.0]);
+            let (mut fa, mut ta, mut fb, mut tb) = (vec![], vec![], vec![], vec![]);
+            let mut refreshed = 0;
+            for step in 0..8 {
+                let mut fresh = Coupler::new([n; 3], units, 0.8, params);
+                kept.step(&mut kept_solver, &p, p.len(), &mut fa, &mut ta);
+                fresh.step(&mut fresh_solver, &p, p.len(), &mut fb, &mut tb);
+                assert_eq!(
+                    covering(&kept),
+                    covering(&fresh),
+                    "grid {grid}, step {step}"
+                );
+                assert!(kept.solid_fractions().eq(fresh.solid_fractions()));
+                assert_eq!((&fa, &ta), (&fb, &tb), "grid {grid}, step {step}");
+                assert_eq!(fresh.remapped_planes(), fresh.plane_count());
+                refreshed += kept.plane_count() - kept.remapped_planes();
+                // Sphere 0 moves a little (less than the grid: on the grid it may stay
+                // on its rounded centre), sphere 3 a lot, the others stay; all spin
+                // and move at new velocities.
+                p.position[0] += Vec3::new(0.01, 0.0, -0.007);
+                p.position[3] += Vec3::new(0.3, 0.2, 0.1);
+                for i in 0..p.len() {
+                    p.velocity[i] *= 1.1;
+                    p.angular_velocity[i] *= -0.9;
+                }
+                if step == 3 {
+                    p.swap_remove(1);
+                }
+                if step == 5 {
+                    p.add(Vec3::new(12.0, 12.0, 5.0), 2.0, 1.0, 0);
+                }
+            }
+            // The kept coupler did keep coverings: the test compares something.
+            assert!(refreshed >= 8, "grid {grid}: {refreshed} planes refreshed");
+            for idx in 0..n * n * n {
+                assert_eq!(kept_solver.populations(idx), fresh_solver.populations(idx));
+            }
+        }
+    }
+
+    #[test]
+    fn a_sphere_is_mapped_at_its_centre_rounded_to_the_grid() {
+        let units = LATTICE_UNITS;
+        let params = CouplerParams {
+            map_grid: 0.25,
+            ..CouplerParams::default()
+        };
+        let exact = CouplerParams::default();
+        let at = |x: f64, params| {
+            let mut p = Particles::new();
+            p.add(Vec3::new(x, 8.3, 7.9), 3.0, 1.0, 0);
+            let mut c = Coupler::new([SEAM_N; 3], units, 0.8, params);
+            c.map(&p);
+            covering(&c)
+        };
+        // 8.1 rounds to 8.0 and 8.2 to 8.25; 8.3 and 7.9 are rounded in y and z too.
+        assert_eq!(at(8.1, params), at(8.0, params));
+        assert_eq!(at(8.1, params), {
+            let mut p = Particles::new();
+            p.add(Vec3::new(8.0, 8.25, 8.0), 3.0, 1.0, 0);
+            let mut c = Coupler::new([SEAM_N; 3], units, 0.8, exact);
+            c.map(&p);
+            covering(&c)
+        });
+        assert_ne!(at(8.2, params), at(8.1, params));
+        assert_ne!(at(8.1, exact), at(8.0, exact));
     }
 
     #[test]

@@ -52,6 +52,12 @@ pub(crate) const SHARED: u32 = 1 << 31;
 pub(crate) struct Plane {
     /// Particles overlapping the plane (index, unwrapped plane index), in index order.
     pub(crate) bin: Vec<(u32, i64)>,
+    /// The bin of the map before.
+    pub(crate) last_bin: Vec<(u32, i64)>,
+    /// Whether the plane holds a covering (it has been mapped once), and whether this
+    /// map covers it anew (else it refreshes the surface velocities of the covering).
+    pub(crate) covered: bool,
+    pub(crate) remap: bool,
     pub(crate) slots: Vec<Slot>,
     pub(crate) pieces: Vec<Piece>,
     /// Buffers of the sort of the pieces by row.
@@ -86,27 +92,58 @@ pub(crate) struct Fill<'a> {
     pub(crate) particles: &'a Particles,
     pub(crate) units: Units,
     pub(crate) origin: [f64; 3],
+    /// [`crate::CouplerParams::map_grid`].
+    pub(crate) grid: f64,
     pub(crate) depth: u32,
     pub(crate) context: MapContext,
 }
 
 impl Fill<'_> {
-    /// Covers plane `kz` with the particles of its bin into `out`.
+    /// The centre particle `i` is mapped at (lattice units): where it is, rounded to
+    /// the grid of [`crate::CouplerParams::map_grid`] when that is positive.
+    #[inline]
+    pub(crate) fn centre(&self, i: usize) -> [f64; 3] {
+        let c = lattice_position(&self.particles.position[i], self.origin, self.units.dx);
+        if self.grid > 0.0 {
+            c.map(|x| (x / self.grid).round() * self.grid)
+        } else {
+            c
+        }
+    }
+
+    /// Covers plane `kz` with the particles of its bin into `out` — anew when
+    /// [`Plane::remap`] says so, else by refreshing the surface velocities of its
+    /// covering (the same cells, weights and shares: its particles' mapped centres
+    /// have not changed).
     pub(crate) fn plane(&self, kz: usize, plane: &mut Plane, out: &mut PlaneCells) {
         let (p, dx, dt) = (self.particles, self.units.dx, self.units.dt);
+        let motion = |i: usize| {
+            let (u, w) = (p.velocity[i], p.angular_velocity[i]);
+            (
+                [0, 1, 2].map(|d| u[d] * dt / dx),
+                [0, 1, 2].map(|d| w[d] * dt),
+            )
+        };
+        if !plane.remap {
+            for (slot, &(i, _)) in plane.slots.iter_mut().zip(&plane.bin) {
+                (slot.u, slot.w) = motion(i as usize);
+            }
+            plane.refresh(out, self.context.point);
+            return;
+        }
         plane.slots.clear();
         for &(i, _) in &plane.bin {
             let i = i as usize;
-            let c = lattice_position(&p.position[i], self.origin, dx);
-            let (u, w) = (p.velocity[i], p.angular_velocity[i]);
+            let (u, w) = motion(i);
             plane.slots.push(Slot {
-                c,
+                c: self.centre(i),
                 sampler: Sampler::new(p.radius[i] / dx, self.depth),
-                u: [0, 1, 2].map(|d| u[d] * dt / dx),
-                w: [0, 1, 2].map(|d| w[d] * dt),
+                u,
+                w,
             });
         }
         plane.map(kz, out, &self.context);
+        plane.covered = true;
     }
 }
 
@@ -353,6 +390,42 @@ impl Plane {
                 self.shared_end.push(self.shared.len() as u32);
             }
             k = end;
+        }
+    }
+}
+
+impl Plane {
+    /// The surface velocity of every cell of the covering in `out` anew, from its
+    /// slots' velocities: what [`Plane::map`] computes for it, in the same order of
+    /// operations, so that the result is the same to the last bit.
+    pub(crate) fn refresh(&self, out: &mut PlaneCells, point: SurfacePoint) {
+        let (nodes, velocities) = out.nodes_and_velocities_mut();
+        let at = |q: u32, idx: u32, gamma: f64| {
+            let piece = &self.pieces[q as usize];
+            let s = &self.slots[piece.slot as usize];
+            s.velocity(point.arm(piece.arm(idx, s.c[0]), gamma))
+        };
+        for (k, (&(gamma, owner), v)) in self.cover.iter().zip(velocities).enumerate() {
+            let idx = nodes[k];
+            if owner & SHARED == 0 {
+                *v = at(owner, idx, gamma);
+                continue;
+            }
+            let j = (owner & !SHARED) as usize;
+            let start = if j == 0 {
+                0
+            } else {
+                self.shared_end[j - 1] as usize
+            };
+            let (mut sum, mut vs) = (0.0, [0.0; 3]);
+            for &(q, _, gamma) in &self.shared[start..self.shared_end[j] as usize] {
+                let u = at(q, idx, gamma);
+                for d in 0..3 {
+                    vs[d] += gamma * u[d];
+                }
+                sum += gamma;
+            }
+            *v = vs.map(|x| x / sum);
         }
     }
 }

@@ -174,6 +174,12 @@ impl PlaneCells {
         &self.velocity
     }
 
+    /// The nodes, and the solid velocities to change in place (lattice units): a
+    /// covering whose cells and weights stay, with its surfaces moving anew.
+    pub fn nodes_and_velocities_mut(&mut self) -> (&[u32], &mut [[Real; 3]]) {
+        (&self.idx, &mut self.velocity)
+    }
+
     /// Momentum each cell gave the fluid through the solid term in the last step,
     /// `B Σ_a Ω_a^s e_a` (lattice units); zero for cells on non-fluid nodes. Empty
     /// until a step has been made with these cells.

@@ -667,7 +667,7 @@ pub(super) unsafe fn slab_for(isa: Isa, s: &Sweep<'_>, z0: usize, z1: usize) {
     // SAFETY: forwarded.
     unsafe {
         match isa {
-            #[cfg(target_arch = "x86_64")]
+            #[cfg(all(target_arch = "x86_64", feature = "avx512"))]
             Isa::Avx512 => slab_avx512(s, z0, z1),
             #[cfg(target_arch = "x86_64")]
             Isa::Avx2 => slab_avx2(s, z0, z1),
@@ -691,7 +691,7 @@ pub(super) unsafe fn densities_for(
     // SAFETY: forwarded.
     unsafe {
         match isa {
-            #[cfg(target_arch = "x86_64")]
+            #[cfg(all(target_arch = "x86_64", feature = "avx512"))]
             Isa::Avx512 => densities_avx512(plan, f, out, z, swapped),
             #[cfg(target_arch = "x86_64")]
             Isa::Avx2 => densities_avx2(plan, f, out, z, swapped),
@@ -707,7 +707,7 @@ unsafe fn slab_avx2(s: &Sweep<'_>, z0: usize, z1: usize) {
     unsafe { slab::<4>(s, z0, z1) }
 }
 
-#[cfg(target_arch = "x86_64")]
+#[cfg(all(target_arch = "x86_64", feature = "avx512"))]
 #[target_feature(enable = "avx512f,avx2,fma")]
 unsafe fn slab_avx512(s: &Sweep<'_>, z0: usize, z1: usize) {
     // SAFETY: forwarded.
@@ -727,7 +727,7 @@ unsafe fn densities_avx2(
     unsafe { densities_plane::<4>(plan, f, out, z, swapped) }
 }
 
-#[cfg(target_arch = "x86_64")]
+#[cfg(all(target_arch = "x86_64", feature = "avx512"))]
 #[target_feature(enable = "avx512f,avx2,fma")]
 unsafe fn densities_avx512(
     plan: &Plan,

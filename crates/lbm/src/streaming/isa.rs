@@ -11,7 +11,9 @@ pub enum Isa {
     Baseline,
     /// AVX2, bundles of 4.
     Avx2,
-    /// AVX-512F, bundles of 8.
+    /// AVX-512F, bundles of 8. Compiled only with the crate's `avx512` feature (off by
+    /// default: never the default path, and a third of the crate's compile time);
+    /// without it [`Isa::is_supported`] is false for it.
     Avx512,
 }
 
@@ -41,18 +43,18 @@ impl Isa {
                 std::arch::is_x86_feature_detected!("avx2")
                     && std::arch::is_x86_feature_detected!("fma")
             }
-            #[cfg(target_arch = "x86_64")]
+            #[cfg(all(target_arch = "x86_64", feature = "avx512"))]
             Isa::Avx512 => {
                 std::arch::is_x86_feature_detected!("avx512f")
                     && std::arch::is_x86_feature_detected!("fma")
             }
-            #[cfg(not(target_arch = "x86_64"))]
+            #[allow(unreachable_patterns)]
             _ => false,
         }
     }
 }
 
-#[cfg(target_arch = "x86_64")]
+#[cfg(all(target_arch = "x86_64", feature = "avx512"))]
 #[target_feature(enable = "avx512f,avx2,fma")]
 pub(crate) unsafe fn plane_avx512(
     s: &Sweep<'_>,

@@ -89,7 +89,7 @@ impl Sweep<'_> {
         // `Isa::detect` found the instruction set.
         unsafe {
             match isa {
-                #[cfg(target_arch = "x86_64")]
+                #[cfg(all(target_arch = "x86_64", feature = "avx512"))]
                 Isa::Avx512 => plane_avx512(self, z, even, forced, psm),
                 #[cfg(target_arch = "x86_64")]
                 Isa::Avx2 => plane_avx2(self, z, even, forced, psm),
