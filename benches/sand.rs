@@ -17,7 +17,8 @@
 //! a tenth of the run).
 //!
 //! Environment: `LBDEM_BENCH_REPS=5`, `LBDEM_BENCH_STEPS=5`, `LBDEM_BENCH_THREADS=2`,
-//! `LBDEM_BENCH_CASE` (another case file of kind `sand_production`).
+//! `LBDEM_BENCH_CASE` (another case file of kind `sand_production`),
+//! `LBDEM_BENCH_PERMEABILITY=0` to leave out the sample's permeability solve.
 
 use std::time::Instant;
 
@@ -61,6 +62,7 @@ fn main() {
     let (mut plain, mut mapped, mut swept, mut reduced, mut dem_t, mut whole) =
         (vec![], vec![], vec![], vec![], vec![], vec![]);
     let (mut full_map, mut remapped, mut maps) = (vec![], 0usize, 0usize);
+    let (mut rows_sampled, mut rows_kept) = (0usize, 0usize);
     let (mut f, mut t) = (Vec::new(), Vec::new());
     for _ in 0..reps {
         let a = Instant::now();
@@ -76,6 +78,9 @@ fn main() {
             let b = Instant::now();
             remapped += sys.coupler.remapped_planes();
             maps += sys.coupler.plane_count();
+            let (sampled, kept) = sys.coupler.remapped_rows();
+            rows_sampled += sampled;
+            rows_kept += kept;
             sys.lbm.step_with(sys.coupler.cells_mut());
             let c = Instant::now();
             let n = sys.dem.particles.len();
@@ -125,10 +130,11 @@ fn main() {
     );
     let tf = median(full_map);
     println!(
-        "solid-fraction update   {:9.2} ms  ({:.2}× plain; {:.1}% of the planes covered anew, map_grid {} Δx; every plane anew {:.2} ms, {:.2}× plain)",
+        "solid-fraction update   {:9.2} ms  ({:.2}× plain; {:.1}% of the planes covered anew, {:.1}% of their covered rows sampled anew, map_grid {} Δx; every plane anew {:.2} ms, {:.2}× plain)",
         1e3 * tm,
         tm / tp,
         100.0 * remapped as f64 / maps as f64,
+        100.0 * rows_sampled as f64 / (rows_sampled + rows_kept).max(1) as f64,
         sys.coupler.params().map_grid,
         1e3 * tf,
         tf / tp
@@ -188,6 +194,9 @@ fn main() {
         run_steps / 10.0,
         between
     );
+    if env_or("LBDEM_BENCH_PERMEABILITY", 1) == 0 {
+        return;
+    }
     let dir = tempfile::tempdir().expect("a temporary folder");
     let (perm, perm_steps, perm_cells) = structure_permeability(&case, sys, dir.path(), &pool);
     println!(

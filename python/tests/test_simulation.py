@@ -295,3 +295,18 @@ def _check_paraview(res, snaps, snap):
             assert data.GetDimensions() == dims
             rho = vtk_to_numpy(fields.GetArray("density")).reshape(dims[::-1]).transpose()
             assert np.allclose(rho, res.snapshot(-1)["fluid"]["density"], rtol=1e-6)
+
+
+def test_the_mapping_grid_of_the_sand_case():
+    # coupling.map_grid: refused outside [0, 0.1] naming the key; the exact mapping (0)
+    # and the default grid give the same produced sand and nearly the same sample.
+    with pytest.raises(lbdem.CaseError, match=r"coupling\.map_grid = 0\.5"):
+        lbdem.Case.from_str(SAND + "[coupling]\nmap_grid = 0.5\n")
+    sims = [lbdem.Simulation(lbdem.Case.from_str(SAND + extra), threads=2)
+            for extra in ("", "[coupling]\nmap_grid = 0.0\n")]
+    for sim in sims:
+        sim.step(10)
+    a, b = (s.particles for s in sims)
+    assert sims[0].produced_mass == sims[1].produced_mass
+    assert np.array_equal(a.id, b.id)
+    assert np.abs(a.position - b.position).max() < 1e-3 * a.radius.min()

@@ -250,6 +250,12 @@ fn bad_sand_cases_are_refused_naming_the_key_and_the_fix() {
     // Grains too soft for the confining stress.
     let e = error_of(&with("\n[grains]\nyoung = 1e8\n", &[]));
     assert!(e.contains("grains.young") && e.contains("overlap"), "{e}");
+    // A mapping grid coarser than a tenth of a cell.
+    let e = error_of(&with("\n[coupling]\nmap_grid = 0.5\n", &[]));
+    assert!(
+        e.contains("coupling.map_grid") && e.contains("[0, 0.1]"),
+        "{e}"
+    );
 }
 
 /// Runs the tiny case with the grains held and `weighting` for 0.5 s; returns the

@@ -87,8 +87,10 @@ impl Coupler {
         }
     }
 
-    /// How many planes the last [`Coupler::map`] or [`Coupler::step`] covered anew (the
-    /// others only had their surface velocities refreshed), of [`Coupler::plane_count`].
+    /// How many planes the last [`Coupler::map`] or [`Coupler::step`] covered anew, of
+    /// [`Coupler::plane_count`]: the others only had their surface velocities
+    /// refreshed, and in these only the rows of a sphere that moved were sampled anew
+    /// ([`Coupler::remapped_rows`]).
     pub fn remapped_planes(&self) -> usize {
         self.remapped
     }
@@ -100,6 +102,16 @@ impl Coupler {
         for plane in &mut self.planes {
             plane.covered = false;
         }
+    }
+
+    /// How many rows (y of a plane) with covered cells the last [`Coupler::map`] or
+    /// [`Coupler::step`] sampled anew, and how many it kept (copied, with their
+    /// surface velocities anew) in the planes it covered anew.
+    pub fn remapped_rows(&self) -> (usize, usize) {
+        self.planes
+            .iter()
+            .filter(|p| p.remap)
+            .fold((0, 0), |(a, b), p| (a + p.rows_sampled, b + p.rows_kept))
     }
 
     /// The number of planes (z) of the lattice.
@@ -238,9 +250,13 @@ impl Coupler {
         }
         self.remapped = 0;
         for plane in &mut self.planes {
+            plane.slot_moved.clear();
+            plane
+                .slot_moved
+                .extend(plane.bin.iter().map(|&(p, _)| self.moved[p as usize]));
             plane.remap = !plane.covered
                 || plane.bin != plane.last_bin
-                || plane.bin.iter().any(|&(p, _)| self.moved[p as usize]);
+                || plane.slot_moved.iter().any(|&m| m);
             self.remapped += usize::from(plane.remap);
         }
         fill
@@ -505,7 +521,8 @@ mod tests {
     #[test]
     fn a_kept_covering_is_the_covering_made_anew_bit_for_bit() {
         // One coupler kept over the steps (planes whose particles did not move only
-        // refresh their velocities) against a new coupler at every step: the same
+        // refresh their velocities, rows whose particles did not move are copied)
+        // against a new coupler at every step: the same
         // cells, weights, velocities, fractions and forces to the last bit — with some
         // spheres still and some moving, every velocity changing, a sphere removed
         // and one added, on the exact centres and on a rounding grid.
@@ -522,7 +539,7 @@ mod tests {
             let mut kept_solver = swirling_solver([1e-5, 0.0, 0.0]);
             let mut fresh_solver = swirling_solver([1e-5, 0.0, 0.0]);
             let (mut fa, mut ta, mut fb, mut tb) = (vec![], vec![], vec![], vec![]);
-            let mut refreshed = 0;
+            let (mut refreshed, mut kept_rows) = (0, 0);
             for step in 0..8 {
                 let mut fresh = Coupler::new([n; 3], units, 0.8, params);
                 kept.step(&mut kept_solver, &p, p.len(), &mut fa, &mut ta);
@@ -536,6 +553,7 @@ mod tests {
                 assert_eq!((&fa, &ta), (&fb, &tb), "grid {grid}, step {step}");
                 assert_eq!(fresh.remapped_planes(), fresh.plane_count());
                 refreshed += kept.plane_count() - kept.remapped_planes();
+                kept_rows += kept.remapped_rows().1;
                 // Sphere 0 moves a little (less than the grid: on the grid it may stay
                 // on its rounded centre), sphere 3 a lot, the others stay; all spin
                 // and move at new velocities.
@@ -553,7 +571,11 @@ mod tests {
                 }
             }
             // The kept coupler did keep coverings: the test compares something.
-            assert!(refreshed >= 8, "grid {grid}: {refreshed} planes refreshed");
+            assert!(
+                refreshed >= 8 && kept_rows >= 8,
+                "grid {grid}: {refreshed} planes refreshed, {kept_rows} rows kept"
+            );
+            eprintln!("grid {grid}: {refreshed} planes refreshed, {kept_rows} rows kept");
             for idx in 0..n * n * n {
                 assert_eq!(kept_solver.populations(idx), fresh_solver.populations(idx));
             }

@@ -76,6 +76,29 @@ pub(crate) struct Plane {
     pub(crate) gammas: Vec<f64>,
     /// Force and torque on each particle of the bin from this plane (lattice units).
     pub(crate) partial: Vec<(Vec3, Vec3)>,
+    /// Per slot: whether its particle's id or mapped centre changed since the last map.
+    pub(crate) slot_moved: Vec<bool>,
+    /// `row_cells[y]`: the first cell (of `cover`) of row `y`; `ny + 1` entries.
+    pub(crate) row_cells: Vec<u32>,
+    /// The covering before this map, for the rows it keeps: its pieces and their
+    /// ends by row, cells, shares, and the nodes and weights it gave the lattice.
+    pub(crate) prev: Covering,
+    /// Rows with cells sampled anew and rows kept by the last map (when it remapped).
+    pub(crate) rows_sampled: usize,
+    pub(crate) rows_kept: usize,
+}
+
+/// A plane's covering as the map before left it.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct Covering {
+    pub(crate) pieces: Vec<Piece>,
+    pub(crate) row_end: Vec<u32>,
+    pub(crate) row_cells: Vec<u32>,
+    pub(crate) cover: Vec<(f64, u32)>,
+    pub(crate) shared: Vec<(u32, f64, f64)>,
+    pub(crate) shared_end: Vec<u32>,
+    pub(crate) nodes: Vec<u32>,
+    pub(crate) weights: Vec<f64>,
 }
 
 /// What every plane's mapping shares.
@@ -155,11 +178,28 @@ impl Plane {
     /// entries of the row are merged.
     pub(crate) fn map(&mut self, kz: usize, out: &mut PlaneCells, cx: &MapContext) {
         let dims = cx.dims;
+        // Keep the covering before, for the rows whose spheres did not move.
+        let keep = self.covered;
+        if keep {
+            let prev = &mut self.prev;
+            std::mem::swap(&mut self.pieces, &mut prev.pieces);
+            std::mem::swap(&mut self.row_count, &mut prev.row_end);
+            std::mem::swap(&mut self.row_cells, &mut prev.row_cells);
+            std::mem::swap(&mut self.cover, &mut prev.cover);
+            std::mem::swap(&mut self.shared, &mut prev.shared);
+            std::mem::swap(&mut self.shared_end, &mut prev.shared_end);
+            prev.nodes.clear();
+            prev.nodes.extend_from_slice(out.nodes());
+            prev.weights.clear();
+            prev.weights.extend_from_slice(out.weights());
+        }
         out.clear();
         self.cover.clear();
         self.shared.clear();
         self.shared_end.clear();
         self.pieces.clear();
+        self.row_cells.clear();
+        (self.rows_sampled, self.rows_kept) = (0, 0);
         for (slot, (&(_, k), s)) in self.bin.iter().zip(&self.slots).enumerate() {
             let c = s.c;
             // A cell can be covered only if its centre lies within the sampler's reach.
@@ -248,8 +288,113 @@ impl Plane {
             start = end;
         }
         let full = cx.weighting.weight(1.0, cx.tau);
-        let mut g = 0;
-        while g < self.pieces.len() {
+        for y in 0..ny {
+            let start = if y == 0 {
+                0
+            } else {
+                self.row_count[y - 1] as usize
+            };
+            let end = self.row_count[y] as usize;
+            self.row_cells.push(self.cover.len() as u32);
+            if start == end {
+                continue;
+            }
+            if keep && self.row_unchanged(y, start..end) {
+                self.keep_row(y, start, out, cx.point);
+                self.rows_kept += 1;
+            } else {
+                self.sample_row(start..end, kz, out, cx, full);
+                self.rows_sampled += 1;
+            }
+        }
+        self.row_cells.push(self.cover.len() as u32);
+    }
+
+    /// Whether row `y`'s pieces `new` are the previous covering's: the same particles
+    /// in the same order, none of them moved (a particle whose mapped centre and id
+    /// are unchanged gives the same pieces and fractions).
+    fn row_unchanged(&self, y: usize, new: std::ops::Range<usize>) -> bool {
+        let prev = &self.prev;
+        let (a, b) = (
+            if y == 0 {
+                0
+            } else {
+                prev.row_end[y - 1] as usize
+            },
+            prev.row_end[y] as usize,
+        );
+        b - a == new.len()
+            && self.pieces[new]
+                .iter()
+                .zip(&prev.pieces[a..b])
+                .all(|(q, o)| {
+                    !self.slot_moved[q.slot as usize]
+                        && self.bin[q.slot as usize].0 == self.last_bin[o.slot as usize].0
+                })
+    }
+
+    /// Row `y`'s cells copied from the previous covering (nodes, weights, fractions
+    /// and shares; its pieces, now from `start`, are the same in the same order), with
+    /// their surface velocities anew.
+    fn keep_row(&mut self, y: usize, start: usize, out: &mut PlaneCells, point: SurfacePoint) {
+        let prev = &self.prev;
+        let old_start = if y == 0 { 0 } else { prev.row_end[y - 1] } as u32;
+        let renumber = |q: u32| q - old_start + start as u32;
+        let (a, b) = (prev.row_cells[y] as usize, prev.row_cells[y + 1] as usize);
+        let first = self.cover.len();
+        for &(gamma, owner) in &prev.cover[a..b] {
+            if owner & SHARED == 0 {
+                self.cover.push((gamma, renumber(owner)));
+                continue;
+            }
+            let j = (owner & !SHARED) as usize;
+            let from = if j == 0 {
+                0
+            } else {
+                prev.shared_end[j - 1] as usize
+            };
+            self.shared.extend(
+                prev.shared[from..prev.shared_end[j] as usize]
+                    .iter()
+                    .map(|&(q, share, g)| (renumber(q), share, g)),
+            );
+            self.cover
+                .push((gamma, SHARED | self.shared_end.len() as u32));
+            self.shared_end.push(self.shared.len() as u32);
+        }
+        // The cells into the lattice's plane by runs of consecutive nodes.
+        let (nodes, weights) = (&prev.nodes[a..b], &prev.weights[a..b]);
+        let cover = &self.cover[first..];
+        let mut k = 0;
+        while k < nodes.len() {
+            let mut e = k + 1;
+            while e < nodes.len() && nodes[e] == nodes[e - 1] + 1 {
+                e += 1;
+            }
+            out.extend_row(nodes[k] as usize, e - k, |j| {
+                let (gamma, owner) = cover[k + j];
+                (
+                    weights[k + j],
+                    self.cell_velocity(nodes[k + j], gamma, owner, point),
+                )
+            });
+            k = e;
+        }
+    }
+
+    /// The cells of row pieces `row` sampled anew: a run of pieces whose intervals
+    /// overlap is merged; a piece alone is written at once.
+    fn sample_row(
+        &mut self,
+        row: std::ops::Range<usize>,
+        kz: usize,
+        out: &mut PlaneCells,
+        cx: &MapContext,
+        full: f64,
+    ) {
+        let dims = cx.dims;
+        let mut g = row.start;
+        while g < row.end {
             // The run g..h of pieces on one row whose intervals overlap.
             let (row, mut hi) = (self.pieces[g].row, self.pieces[g].hi);
             let mut h = g + 1;
@@ -400,33 +545,59 @@ impl Plane {
     /// operations, so that the result is the same to the last bit.
     pub(crate) fn refresh(&self, out: &mut PlaneCells, point: SurfacePoint) {
         let (nodes, velocities) = out.nodes_and_velocities_mut();
-        let at = |q: u32, idx: u32, gamma: f64| {
-            let piece = &self.pieces[q as usize];
-            let s = &self.slots[piece.slot as usize];
-            s.velocity(point.arm(piece.arm(idx, s.c[0]), gamma))
-        };
-        for (k, (&(gamma, owner), v)) in self.cover.iter().zip(velocities).enumerate() {
-            let idx = nodes[k];
-            if owner & SHARED == 0 {
-                *v = at(owner, idx, gamma);
-                continue;
-            }
-            let j = (owner & !SHARED) as usize;
-            let start = if j == 0 {
-                0
-            } else {
-                self.shared_end[j - 1] as usize
-            };
-            let (mut sum, mut vs) = (0.0, [0.0; 3]);
-            for &(q, _, gamma) in &self.shared[start..self.shared_end[j] as usize] {
-                let u = at(q, idx, gamma);
-                for d in 0..3 {
-                    vs[d] += gamma * u[d];
-                }
-                sum += gamma;
-            }
-            *v = vs.map(|x| x / sum);
+        for ((&idx, &(gamma, owner)), v) in nodes.iter().zip(&self.cover).zip(velocities) {
+            *v = self.cell_velocity(idx, gamma, owner, point);
         }
+    }
+
+    /// The surface velocity of the cell of node `idx` with the cover entry
+    /// `(gamma, owner)`: its one piece's, or the share-weighted one of its shares.
+    #[inline(always)]
+    fn cell_velocity(&self, idx: u32, gamma: f64, owner: u32, point: SurfacePoint) -> [f64; 3] {
+        if owner & SHARED == 0 {
+            return self.velocity_at(owner, idx, gamma, point);
+        }
+        let j = (owner & !SHARED) as usize;
+        let from = if j == 0 {
+            0
+        } else {
+            self.shared_end[j - 1] as usize
+        };
+        self.shared_velocity(&self.shared[from..self.shared_end[j] as usize], idx, point)
+    }
+
+    /// The surface velocity of piece `q`'s sphere at node `idx`, a cell it covers by
+    /// `gamma`.
+    #[inline(always)]
+    pub(crate) fn velocity_at(
+        &self,
+        q: u32,
+        idx: u32,
+        gamma: f64,
+        point: SurfacePoint,
+    ) -> [f64; 3] {
+        let piece = &self.pieces[q as usize];
+        let s = &self.slots[piece.slot as usize];
+        s.velocity(point.arm(piece.arm(idx, s.c[0]), gamma))
+    }
+
+    /// The share-weighted surface velocity of a cell several spheres cover, from its
+    /// shares `(piece, share, γ_i)`: `Σ γ_i v_i / Σ γ_i`, as [`Plane::merge`] sums it.
+    pub(crate) fn shared_velocity(
+        &self,
+        shares: &[(u32, f64, f64)],
+        idx: u32,
+        point: SurfacePoint,
+    ) -> [f64; 3] {
+        let (mut sum, mut v) = (0.0, [0.0; 3]);
+        for &(q, _, gamma) in shares {
+            let u = self.velocity_at(q, idx, gamma, point);
+            for d in 0..3 {
+                v[d] += gamma * u[d];
+            }
+            sum += gamma;
+        }
+        v.map(|x| x / sum)
     }
 }
 
