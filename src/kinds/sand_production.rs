@@ -1280,6 +1280,11 @@ impl SandProductionCase {
             Some((s.units.dt / s.substeps as f64, "s")),
             None,
         );
+        d.push(
+            "mapping grid (coupling.map_grid)",
+            Some((self.coupling.map_grid(MAP_GRID) * s.units.dx, "m")),
+            Some(self.coupling.map_grid(MAP_GRID)),
+        );
         let bp = s.bonds.params(DEFAULT_BOND_MODULUS);
         let strength = bp.tensile_strength * bp.area(r, r);
         // Kozeny–Carman drag per grain in the bulk: Δp/L · V / (1 − φ).
@@ -2440,6 +2445,10 @@ impl Model for SandModel {
         m.insert("tau".into(), json!(s.tau));
         m.insert("substeps".into(), json!(self.substeps));
         m.insert("dem_dt_s".into(), json!(sys.dem.params.dt));
+        m.insert(
+            "map_grid".into(),
+            json!(sys.coupler.params().map_grid),
+        );
         m.insert(
             "injection_rate_m3_s".into(),
             json!(self.case.injection.rate),
