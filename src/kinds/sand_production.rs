@@ -2445,10 +2445,7 @@ impl Model for SandModel {
         m.insert("tau".into(), json!(s.tau));
         m.insert("substeps".into(), json!(self.substeps));
         m.insert("dem_dt_s".into(), json!(sys.dem.params.dt));
-        m.insert(
-            "map_grid".into(),
-            json!(sys.coupler.params().map_grid),
-        );
+        m.insert("map_grid".into(), json!(sys.coupler.params().map_grid));
         m.insert(
             "injection_rate_m3_s".into(),
             json!(self.case.injection.rate),
