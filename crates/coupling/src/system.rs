@@ -39,7 +39,8 @@ pub enum CouplingError {
 
 /// The state of a [`CoupledSystem`] ([`CoupledSystem::export_state`]): the fluid's, the
 /// particles', and the hydrodynamic force and torque of the last step (the coupler's
-/// cells are rebuilt from the particles at every step).
+/// cells are a function of the particles, made from them at every step — where they
+/// did not move, by keeping what was made — so they are not state).
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct CoupledState {
     /// The fluid.
