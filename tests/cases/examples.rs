@@ -104,12 +104,20 @@ fn trt_channel_case_reproduces_the_parabola_and_bgk_case_its_slip() {
 fn sphere_file_of_a_block_of_unit_cells_has_the_unit_cell_permeability() {
     let _io = crate::io_lock();
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/validation");
-    let block = run(&Case::load(&root.join("spheres_from_file.toml")).unwrap());
+    // The block's flow is the unit cell's repeated, step by step, so both stop at the
+    // same step whatever the tolerance: a loose one (10⁻⁵, not the examples' 10⁻⁷ and
+    // 10⁻⁸) tests the same and takes a third of the steps.
+    let file = root.join("spheres_from_file.toml");
+    let block_case = std::fs::read_to_string(&file)
+        .unwrap()
+        .replace("tolerance = 1e-7", "tolerance = 1e-5");
+    let block = run(&Case::parse(&block_case, Some(&file)).unwrap());
     let cell_case = std::fs::read_to_string(root.join("sc_array_zick_homsy.toml"))
         .unwrap()
         .replace("dx = 1.0e-5", "dx = 2.0e-5")
-        .replace("tolerance = 1e-8", "tolerance = 1e-7");
+        .replace("tolerance = 1e-8", "tolerance = 1e-5");
     let cell = run(&Case::parse(&cell_case, None).unwrap());
+    assert_eq!(block["steps"], cell["steps"]);
     let (kb, kc) = (
         block["permeability_m2"].as_f64().unwrap(),
         cell["permeability_m2"].as_f64().unwrap(),
