@@ -7,7 +7,7 @@ use dem::math::Vec3;
 use lbm::{SolidCells, Solver};
 use rayon::prelude::*;
 
-use crate::mapping::{Fill, MapContext, Plane, ceil_i64, floor_i64, lattice_position, wrap};
+use crate::mapping::{Fill, Plane, ceil_i64, floor_i64, lattice_position, mapped_centre, wrap};
 use crate::units::Units;
 use crate::weighting::{SurfacePoint, Weighting};
 
@@ -66,8 +66,6 @@ pub struct Coupler {
     ids: Vec<u64>,
     centres: Vec<[f64; 3]>,
     moved: Vec<bool>,
-    /// Planes covered anew by the last map or step.
-    remapped: usize,
 }
 
 impl Coupler {
@@ -83,7 +81,6 @@ impl Coupler {
             ids: Vec::new(),
             centres: Vec::new(),
             moved: Vec::new(),
-            remapped: 0,
         }
     }
 
@@ -92,7 +89,7 @@ impl Coupler {
     /// refreshed, and in these only the rows of a sphere that moved were sampled anew
     /// ([`Coupler::remapped_rows`]).
     pub fn remapped_planes(&self) -> usize {
-        self.remapped
+        self.planes.iter().filter(|p| p.remap).count()
     }
 
     /// Makes the next [`Coupler::map`] or [`Coupler::step`] cover every plane anew, as
@@ -155,7 +152,15 @@ impl Coupler {
     /// particle's share `γ_i / Σ γ`), the weight `B`, and the share-weighted surface
     /// velocity `v_p + ω_p × (x − x_p)`.
     pub fn map(&mut self, particles: &Particles) {
-        let fill = self.bin(particles);
+        self.bin(particles);
+        let fill = Fill::new(
+            particles,
+            &self.centres,
+            self.units,
+            &self.params,
+            self.tau,
+            self.dims,
+        );
         self.planes
             .par_iter_mut()
             .zip(self.cells.planes_mut())
@@ -191,7 +196,15 @@ impl Coupler {
         force: &mut Vec<Vec3>,
         torque: &mut Vec<Vec3>,
     ) {
-        let fill = self.bin(particles);
+        self.bin(particles);
+        let fill = Fill::new(
+            particles,
+            &self.centres,
+            self.units,
+            &self.params,
+            self.tau,
+            self.dims,
+        );
         let point = self.params.surface_point;
         solver.step_with_planes(
             &mut self.cells,
@@ -203,32 +216,19 @@ impl Coupler {
     }
 
     /// Bins the particles by the planes they overlap (|z − c| < r + 1 bounds every
-    /// covered cell, see `Plane::map`), in index order, at their mapped centres; marks
-    /// the planes to cover anew (a particle of the plane whose id or mapped centre
-    /// changed, or another bin); returns what covering a plane needs.
-    fn bin<'a>(&mut self, particles: &'a Particles) -> Fill<'a> {
+    /// covered cell, see `Plane::map`), in index order, at their mapped centres
+    /// ([`mapped_centre`], into `centres`); marks the planes to cover anew (a particle
+    /// of the plane whose id or mapped centre changed, or another bin).
+    fn bin(&mut self, particles: &Particles) {
         let dims = self.dims.map(|n| n as i64);
-        let fill = Fill {
-            particles,
-            units: self.units,
-            origin: self.params.origin,
-            grid: self.params.map_grid,
-            depth: self.params.depth,
-            context: MapContext {
-                dims,
-                periodic: self.params.periodic,
-                tau: self.tau,
-                weighting: self.params.weighting,
-                point: self.params.surface_point,
-            },
-        };
+        let (dx, origin, grid) = (self.units.dx, self.params.origin, self.params.map_grid);
         let n = particles.len();
         self.moved.clear();
         self.moved.resize(n, true);
         self.ids.resize(n, u64::MAX);
         self.centres.resize(n, [f64::NAN; 3]);
         for p in 0..n {
-            let c = fill.centre(p);
+            let c = mapped_centre(&particles.position[p], origin, dx, grid);
             let id = particles.id[p];
             // NaN never equals itself: a new index always counts as moved.
             self.moved[p] = self.ids[p] != id || self.centres[p] != c;
@@ -241,14 +241,13 @@ impl Coupler {
         }
         for p in 0..n {
             let c = self.centres[p];
-            let r = particles.radius[p] / self.units.dx;
+            let r = particles.radius[p] / dx;
             for k in ceil_i64(c[2] - r - 1.0)..=floor_i64(c[2] + r + 1.0) {
                 if let Some(kz) = wrap(k, dims[2], self.params.periodic[2]) {
                     self.planes[kz as usize].bin.push((p as u32, k));
                 }
             }
         }
-        self.remapped = 0;
         for plane in &mut self.planes {
             plane.slot_moved.clear();
             plane
@@ -257,9 +256,7 @@ impl Coupler {
             plane.remap = !plane.covered
                 || plane.bin != plane.last_bin
                 || plane.slot_moved.iter().any(|&m| m);
-            self.remapped += usize::from(plane.remap);
         }
-        fill
     }
 
     /// The solid fraction of every node (x fastest), 0 where no particle is.

@@ -7,6 +7,7 @@ use dem::Particles;
 use dem::math::Vec3;
 use lbm::PlaneCells;
 
+use crate::coupler::CouplerParams;
 use crate::fraction::Sampler;
 use crate::units::Units;
 use crate::weighting::{SurfacePoint, Weighting};
@@ -110,27 +111,40 @@ pub(crate) struct MapContext {
     pub(crate) point: SurfacePoint,
 }
 
-/// Covering a plane: the particles, and the constants of the mapping.
+/// Covering a plane: the particles, their mapped centres, and the constants of the
+/// mapping.
 pub(crate) struct Fill<'a> {
     pub(crate) particles: &'a Particles,
+    /// Each particle's mapped centre ([`mapped_centre`], lattice units).
+    pub(crate) centres: &'a [[f64; 3]],
     pub(crate) units: Units,
-    pub(crate) origin: [f64; 3],
-    /// [`crate::CouplerParams::map_grid`].
-    pub(crate) grid: f64,
     pub(crate) depth: u32,
     pub(crate) context: MapContext,
 }
 
-impl Fill<'_> {
-    /// The centre particle `i` is mapped at (lattice units): where it is, rounded to
-    /// the grid of [`crate::CouplerParams::map_grid`] when that is positive.
-    #[inline]
-    pub(crate) fn centre(&self, i: usize) -> [f64; 3] {
-        let c = lattice_position(&self.particles.position[i], self.origin, self.units.dx);
-        if self.grid > 0.0 {
-            c.map(|x| (x / self.grid).round() * self.grid)
-        } else {
-            c
+impl<'a> Fill<'a> {
+    /// What covering the planes of a lattice of `dims` nodes with `particles`, mapped
+    /// at `centres`, needs.
+    pub(crate) fn new(
+        particles: &'a Particles,
+        centres: &'a [[f64; 3]],
+        units: Units,
+        params: &CouplerParams,
+        tau: f64,
+        dims: [usize; 3],
+    ) -> Self {
+        Self {
+            particles,
+            centres,
+            units,
+            depth: params.depth,
+            context: MapContext {
+                dims: dims.map(|n| n as i64),
+                periodic: params.periodic,
+                tau,
+                weighting: params.weighting,
+                point: params.surface_point,
+            },
         }
     }
 
@@ -159,7 +173,7 @@ impl Fill<'_> {
             let i = i as usize;
             let (u, w) = motion(i);
             plane.slots.push(Slot {
-                c: self.centre(i),
+                c: self.centres[i],
                 sampler: Sampler::new(p.radius[i] / dx, self.depth),
                 u,
                 w,
@@ -618,6 +632,18 @@ impl Slot {
 /// (0, 0, 0) is at `origin`.
 pub(crate) fn lattice_position(x: &Vec3, origin: [f64; 3], dx: f64) -> [f64; 3] {
     [0, 1, 2].map(|d| (x[d] - origin[d]) / dx)
+}
+
+/// The centre a particle at SI `x` is mapped at (lattice units): its
+/// [`lattice_position`], rounded to a grid of spacing `grid` when that is positive
+/// ([`crate::CouplerParams::map_grid`]).
+pub(crate) fn mapped_centre(x: &Vec3, origin: [f64; 3], dx: f64, grid: f64) -> [f64; 3] {
+    let c = lattice_position(x, origin, dx);
+    if grid > 0.0 {
+        c.map(|x| (x / grid).round() * grid)
+    } else {
+        c
+    }
 }
 
 /// Index `i` on an axis of `n` nodes: wrapped if periodic, `None` outside otherwise.
