@@ -2,8 +2,12 @@
 //! (as the single-phase engine, `crate::streaming`), structure of arrays, bulk nodes
 //! in vector bundles, and the densities of the next step summed behind the sweep.
 //!
-//! **Layout.** Each component's populations are one [`PopulationField`]
-//! (`f[a * stride + node]`). After an even number of sweeps each node holds its own
+//! **Layout.** Both components' populations are one [`PopulationField`] of `2 n`
+//! values per direction, the components interleaved (`f[a * stride + 2 node + σ]`): a
+//! bundle of `N` nodes reads each direction as `M = 2N` consecutive values, one stream
+//! per direction instead of one per direction and component, and collides its lanes —
+//! each a (node, component) pair — as one vector (the cross-component sums by swapping
+//! a lane with its partner). After an even number of sweeps each node holds its own
 //! `f_a` in slot `a` (natural); after an odd number `f_a` of node x sits in slot `ā` of
 //! node `x − e_a` (swapped). A sweep over the natural layout reads a node's own slots and
 //! writes `f*_a` into its slot `ā`; over the swapped layout it reads from slot `ā` of
@@ -25,8 +29,8 @@
 //! reads the current ones while the next ones are written.
 //!
 //! Every node's arithmetic is the same whichever thread or bundle runs it (bundles are
-//! fixed by the geometry, and no fused multiply-add is used), so the result does not
-//! depend on the thread count.
+//! fixed by the geometry, no fused multiply-add is used, and a node's two lanes compute
+//! the same commutative sums), so the result does not depend on the thread count.
 
 use crate::Real;
 use crate::lanes::Lanes;
@@ -119,24 +123,31 @@ impl Plan {
 #[derive(Clone, Copy)]
 pub(super) struct Consts {
     tau: [Real; 2],
-    /// `ω_σ = 1/τ_σ`.
-    omega: [Real; 2],
     g: Real,
-    g_solid: [Real; 2],
-    acceleration: [[Real; 3]; 2],
     explicit: bool,
     /// [`Relaxation::Mixture`] (when τ₀ ≠ τ₁): `(d, 1/(1 − 2d))`.
     mixture: Option<(Real, Real)>,
+    /// Per-component constants repeated lane pair by lane pair (`[c₀, c₁, c₀, c₁, …]`),
+    /// for bundles of up to [`MAX_LANES`] lanes.
+    tau_l: [Real; MAX_LANES],
+    omega_l: [Real; MAX_LANES],
+    g_solid_l: [Real; MAX_LANES],
+    acceleration_l: [[Real; MAX_LANES]; 3],
+}
+
+/// The widest bundle: 8 nodes × 2 components (AVX-512).
+const MAX_LANES: usize = 16;
+
+/// `[c[0], c[1], c[0], c[1], …]`.
+fn by_lane(c: [Real; 2]) -> [Real; MAX_LANES] {
+    std::array::from_fn(|l| c[l % 2])
 }
 
 impl Consts {
     pub(super) fn new(p: &TwoComponentParams) -> Self {
         Self {
             tau: p.tau,
-            omega: p.tau.map(|t| 1.0 / t),
             g: p.g,
-            g_solid: p.g_solid,
-            acceleration: p.acceleration,
             explicit: p.forcing == Forcing::Explicit,
             mixture: match p.relaxation {
                 Relaxation::Mixture { dissolved } if p.tau[0] != p.tau[1] => {
@@ -144,6 +155,11 @@ impl Consts {
                 }
                 _ => None,
             },
+            tau_l: by_lane(p.tau),
+            omega_l: by_lane(p.tau.map(|t| 1.0 / t)),
+            g_solid_l: by_lane(p.g_solid),
+            acceleration_l: [0, 1, 2]
+                .map(|d| by_lane([p.acceleration[0][d], p.acceleration[1][d]])),
         }
     }
 }
@@ -151,7 +167,8 @@ impl Consts {
 /// Pointers into the lattice shared by the threads of one sweep.
 #[derive(Clone, Copy)]
 pub(super) struct Shared {
-    pub f: [*mut Real; 2],
+    /// Both components' populations, interleaved.
+    pub f: *mut Real,
     /// The current densities (read by the collisions).
     pub rho: [*const Real; 2],
     /// The next step's densities (written behind the sweep).
@@ -185,12 +202,38 @@ fn ratio<const N: usize>(num: Lanes<N>, den: Lanes<N>) -> Lanes<N> {
     Lanes(r)
 }
 
-/// Where a collision reads and writes both components' populations: `get(s, a)` is
-/// `f_a` of component s, `set(s, a, v)` stores `f*_a`. The collision reads both
-/// members of an opposite pair before it writes either.
-trait Pops2<const N: usize> {
-    fn get(&self, s: usize, a: usize) -> Lanes<N>;
-    fn set(&mut self, s: usize, a: usize, v: Lanes<N>);
+/// Each lane's partner: the other component of the same node.
+#[inline(always)]
+fn partner<const M: usize>(v: Lanes<M>) -> Lanes<M> {
+    Lanes(std::array::from_fn(|l| v.0[l ^ 1]))
+}
+
+/// Component 1's value of each node in both of its lanes.
+#[inline(always)]
+fn second<const M: usize>(v: Lanes<M>) -> Lanes<M> {
+    Lanes(std::array::from_fn(|l| v.0[l | 1]))
+}
+
+/// Node l's `a` and `b` in lanes `2l` and `2l + 1`.
+#[inline(always)]
+fn interleave<const N: usize, const M: usize>(a: Lanes<N>, b: Lanes<N>) -> Lanes<M> {
+    Lanes(std::array::from_fn(|l| {
+        if l % 2 == 0 { a.0[l / 2] } else { b.0[l / 2] }
+    }))
+}
+
+/// Loads `M` per-component constants (`[c₀, c₁, …]`).
+#[inline(always)]
+fn lanes_of<const M: usize>(c: &[Real; MAX_LANES]) -> Lanes<M> {
+    Lanes(std::array::from_fn(|l| c[l]))
+}
+
+/// Where a collision reads and writes the populations of a bundle, both components
+/// interleaved lane by lane: `get(a)` is `f_a`, `set(a, v)` stores `f*_a`. The
+/// collision reads both members of an opposite pair before it writes either.
+trait Pops2<const M: usize> {
+    fn get(&self, a: usize) -> Lanes<M>;
+    fn set(&mut self, a: usize, v: Lanes<M>);
 }
 
 /// The weight of pair k (`lattice::PAIRS` order: three axes, then six diagonals).
@@ -229,116 +272,112 @@ fn pair_momentum<const N: usize>(d: [Lanes<N>; 9]) -> [Lanes<N>; 3] {
     ]
 }
 
-/// Collides one bundle of nodes: `f` both components' populations, `rho` their
-/// densities, `other[σ]` = `Σ_a w_a ρ_σ(x + e_a) e_a`, `wall` the adhesion's sum.
+/// Collides one bundle: `f` its populations (lanes: (node, component) pairs), `rho`
+/// each lane's density, `pull[d]` = `Σ_a w_a ρ_σ̄(x + e_a) e_a` of the lane's *other*
+/// component σ̄, `wall` the adhesion's sum (the same in a node's two lanes).
 /// Pair by pair, `f*_a = f_a − ω (f_a − e⁺ − e⁻)`, `f*_ā = f_ā − ω (f_ā − e⁺ + e⁻)`, with
 /// `e⁺ = w ρ (1 − 1.5 u² + 4.5 (c·u)²)` and `e⁻ = 3 w ρ (c·u)`; the explicit forcing
-/// adds `(1 − ω/2)` times Guo's source, split the same way.
+/// adds `(1 − ω/2)` times Guo's source, split the same way. The sums over both
+/// components add a lane and its partner, in either order (the same value).
 #[inline(always)]
-fn collide<const N: usize>(
-    f: &mut impl Pops2<N>,
-    rho: [Lanes<N>; 2],
-    other: [[Lanes<N>; 3]; 2],
-    wall: [Lanes<N>; 3],
+fn collide<const M: usize>(
+    f: &mut impl Pops2<M>,
+    rho: Lanes<M>,
+    pull: [Lanes<M>; 3],
+    wall: [Lanes<M>; 3],
     k: &Consts,
 ) {
-    type L<const M: usize> = Lanes<M>;
-    let mut force = [[L::<N>::splat(0.0); 3]; 2];
-    for s in 0..2 {
-        for d in 0..3 {
-            force[s][d] = -rho[s] * (other[1 - s][d] * k.g + wall[d] * k.g_solid[s])
-                + rho[s] * k.acceleration[s][d];
-        }
+    type L<const K: usize> = Lanes<K>;
+    let g_solid = lanes_of::<M>(&k.g_solid_l);
+    let mut force = [L::<M>::splat(0.0); 3];
+    for d in 0..3 {
+        force[d] =
+            -rho * (pull[d] * k.g + wall[d] * g_solid) + rho * lanes_of::<M>(&k.acceleration_l[d]);
     }
-    let mut j = [[L::<N>::splat(0.0); 3]; 2];
-    for s in 0..2 {
-        let mut d = [L::<N>::splat(0.0); 9];
+    let j = {
+        let mut d = [L::<M>::splat(0.0); 9];
         for (q, v) in d.iter_mut().enumerate() {
-            *v = f.get(s, 2 * q + 1) - f.get(s, 2 * q + 2);
+            *v = f.get(2 * q + 1) - f.get(2 * q + 2);
         }
-        j[s] = pair_momentum(d);
-    }
-    // Each component's relaxation rate and time: its own (Eqs. 13–14), or the node's
-    // mixture's, τ₀ + x̂ (τ₁ − τ₀) (`Relaxation::Mixture`; docs/model.md §3).
+        pair_momentum(d)
+    };
+    // Each lane's relaxation rate and time: its component's own (Eqs. 13–14), or the
+    // node's mixture's, τ₀ + x̂ (τ₁ − τ₀) (`Relaxation::Mixture`; docs/model.md §3).
     let (omega, tau) = if let Some((dissolved, inv_span)) = k.mixture {
-        let x1 = ratio(rho[1], rho[0] + rho[1]);
-        let mut x = [0.0; N];
-        for l in 0..N {
+        let x1 = ratio(second(rho), rho + partner(rho));
+        let mut x = [0.0; M];
+        for l in 0..M {
             x[l] = ((x1.0[l] - dissolved) * inv_span).clamp(0.0, 1.0);
         }
-        let t = L::<N>::splat(k.tau[0]) + Lanes(x) * (k.tau[1] - k.tau[0]);
-        let w = t.recip();
-        ([w, w], [t, t])
+        let t = L::<M>::splat(k.tau[0]) + Lanes(x) * (k.tau[1] - k.tau[0]);
+        (t.recip(), t)
     } else {
-        (k.omega.map(L::<N>::splat), k.tau.map(L::<N>::splat))
+        (lanes_of::<M>(&k.omega_l), lanes_of::<M>(&k.tau_l))
     };
-    // The equilibrium velocity of each component, and (explicit forcing) its force.
-    let mut u = [[L::<N>::splat(0.0); 3]; 2];
+    // The equilibrium velocity of each lane's component.
+    let mut u = [L::<M>::splat(0.0); 3];
     if k.explicit {
-        let inv_total = ratio(L::<N>::splat(1.0), rho[0] + rho[1]);
+        let inv_total = ratio(L::<M>::splat(1.0), rho + partner(rho));
         for d in 0..3 {
-            u[0][d] = (j[0][d] + j[1][d] + (force[0][d] + force[1][d]) * 0.5) * inv_total;
+            u[d] = (j[d] + partner(j[d]) + (force[d] + partner(force[d])) * 0.5) * inv_total;
         }
-        u[1] = u[0];
     } else {
         // Velocity shift (Eqs. 15–16).
         // One division each (0 where the divisor is not positive).
-        let inv_weight = ratio(L::<N>::splat(1.0), rho[0] * omega[0] + rho[1] * omega[1]);
-        let shift = [0, 1].map(|s| ratio(tau[s], rho[s]));
+        let rw = rho * omega;
+        let inv_weight = ratio(L::<M>::splat(1.0), rw + partner(rw));
+        let shift = ratio(tau, rho);
         for d in 0..3 {
-            let common = (j[0][d] * omega[0] + j[1][d] * omega[1]) * inv_weight;
-            for s in 0..2 {
-                u[s][d] = common + force[s][d] * shift[s];
-            }
+            let jw = j[d] * omega;
+            let common = (jw + partner(jw)) * inv_weight;
+            u[d] = common + force[d] * shift;
         }
     }
-    for s in 0..2 {
-        let us = u[s];
-        let omega = omega[s];
-        let base = L::<N>::splat(1.0) - (us[0] * us[0] + us[1] * us[1] + us[2] * us[2]) * 1.5;
-        let cu = pair_dots(us);
-        // Guo's source (explicit forcing): rest −3 w (u·F); per pair
-        // S⁺ = w (9 (c·u)(c·F) − 3 u·F), S⁻ = 3 w (c·F); scaled by 1 − ω/2.
-        let (keep, cf, uf) = if k.explicit {
-            let fs = force[s];
-            let uf = us[0] * fs[0] + us[1] * fs[1] + us[2] * fs[2];
-            (L::<N>::splat(1.0) - omega * 0.5, pair_dots(fs), uf)
-        } else {
-            (
-                L::<N>::splat(0.0),
-                [L::<N>::splat(0.0); 9],
-                L::<N>::splat(0.0),
-            )
-        };
-        let f0 = f.get(s, 0);
-        let mut r0 = f0 - (f0 - rho[s] * base * (1.0 / 3.0)) * omega;
+    let us = u;
+    let base = L::<M>::splat(1.0) - (us[0] * us[0] + us[1] * us[1] + us[2] * us[2]) * 1.5;
+    let cu = pair_dots(us);
+    // Guo's source (explicit forcing): rest −3 w (u·F); per pair
+    // S⁺ = w (9 (c·u)(c·F) − 3 u·F), S⁻ = 3 w (c·F); scaled by 1 − ω/2.
+    let (keep, cf, uf) = if k.explicit {
+        let fs = force;
+        let uf = us[0] * fs[0] + us[1] * fs[1] + us[2] * fs[2];
+        (L::<M>::splat(1.0) - omega * 0.5, pair_dots(fs), uf)
+    } else {
+        (
+            L::<M>::splat(0.0),
+            [L::<M>::splat(0.0); 9],
+            L::<M>::splat(0.0),
+        )
+    };
+    let f0 = f.get(0);
+    let mut r0 = f0 - (f0 - rho * base * (1.0 / 3.0)) * omega;
+    if k.explicit {
+        r0 = r0 - uf * keep; // w₀ · 3 = 1
+    }
+    f.set(0, r0);
+    for q in 0..9 {
+        let w = pair_weight(q);
+        let wr = rho * w;
+        let plus = wr * (base + cu[q] * cu[q] * 4.5);
+        let minus = wr * cu[q] * 3.0;
+        let fp = f.get(2 * q + 1);
+        let fm = f.get(2 * q + 2);
+        let mut a = fp - (fp - plus - minus) * omega;
+        let mut b = fm - (fm - plus + minus) * omega;
         if k.explicit {
-            r0 = r0 - uf * keep; // w₀ · 3 = 1
+            let sp = (cu[q] * cf[q] * 9.0 - uf * 3.0) * (keep * w);
+            let sm = cf[q] * (keep * (3.0 * w));
+            a = a + sp + sm;
+            b = b + sp - sm;
         }
-        f.set(s, 0, r0);
-        for q in 0..9 {
-            let w = pair_weight(q);
-            let wr = rho[s] * w;
-            let plus = wr * (base + cu[q] * cu[q] * 4.5);
-            let minus = wr * cu[q] * 3.0;
-            let fp = f.get(s, 2 * q + 1);
-            let fm = f.get(s, 2 * q + 2);
-            let mut a = fp - (fp - plus - minus) * omega;
-            let mut b = fm - (fm - plus + minus) * omega;
-            if k.explicit {
-                let sp = (cu[q] * cf[q] * 9.0 - uf * 3.0) * (keep * w);
-                let sm = cf[q] * (keep * (3.0 * w));
-                a = a + sp + sm;
-                b = b + sp - sm;
-            }
-            f.set(s, 2 * q + 1, a);
-            f.set(s, 2 * q + 2, b);
-        }
+        f.set(2 * q + 1, a);
+        f.set(2 * q + 2, b);
     }
 }
 
-/// The offsets of a row (relative to a component's base, to be added to x): the load of
-/// `f_a` and the store of `f*_a` in layout `swapped`, and the density of `x + e_a`.
+/// The offsets of a row (in values, to be added to `2x`): the load of `f_a` and the
+/// store of `f*_a` in layout `swapped`; and (in nodes, to be added to x) the density of
+/// `x + e_a`.
 #[inline(always)]
 fn row_offsets(
     dims: [usize; 3],
@@ -355,57 +394,58 @@ fn row_offsets(
         let row_from = (wrap(y, -C[a][1], ny) + ny * wrap(z, -C[a][2], nz)) * nx;
         dens[a] = row_to as isize + C[a][0] as isize;
         if swapped {
-            load[a] = (OPP[a] * stride + row_from) as isize - C[a][0] as isize;
-            store[a] = (a * stride + row_to) as isize + C[a][0] as isize;
+            load[a] = (OPP[a] * stride + 2 * row_from) as isize - 2 * C[a][0] as isize;
+            store[a] = (a * stride + 2 * row_to) as isize + 2 * C[a][0] as isize;
         } else {
-            load[a] = (a * stride + row0) as isize;
-            store[a] = (OPP[a] * stride + row0) as isize;
+            load[a] = (a * stride + 2 * row0) as isize;
+            store[a] = (OPP[a] * stride + 2 * row0) as isize;
         }
     }
     (load, store, dens)
 }
 
-/// `N` consecutive bulk nodes of a row, read and written in the lattice itself.
+/// `M / 2` consecutive bulk nodes of a row, read and written in the lattice itself.
 struct RowBundle<'a> {
-    f: [*mut Real; 2],
+    f: *mut Real,
     load: &'a [isize; Q],
     store: &'a [isize; Q],
-    x: isize,
+    /// `2x`.
+    x2: isize,
 }
 
-impl<const N: usize> Pops2<N> for RowBundle<'_> {
+impl<const M: usize> Pops2<M> for RowBundle<'_> {
     #[inline(always)]
-    fn get(&self, s: usize, a: usize) -> Lanes<N> {
+    fn get(&self, a: usize) -> Lanes<M> {
         // SAFETY: `bulk`'s caller checked the nodes; each offset stays in its array.
-        unsafe { Lanes::load(self.f[s].offset(self.load[a] + self.x)) }
+        unsafe { Lanes::load(self.f.offset(self.load[a] + self.x2)) }
     }
     #[inline(always)]
-    fn set(&mut self, s: usize, a: usize, v: Lanes<N>) {
+    fn set(&mut self, a: usize, v: Lanes<M>) {
         // SAFETY: as for `get`; a pair's stores go to its own load locations.
-        unsafe { v.store(self.f[s].offset(self.store[a] + self.x)) }
+        unsafe { v.store(self.f.offset(self.store[a] + self.x2)) }
     }
 }
 
-/// Up to `N` nodes' populations, gathered lane by lane.
-struct Gathered<const N: usize>([[Lanes<N>; Q]; 2]);
+/// Up to `M / 2` nodes' populations, gathered lane by lane.
+struct Gathered<const M: usize>([Lanes<M>; Q]);
 
-impl<const N: usize> Pops2<N> for Gathered<N> {
+impl<const M: usize> Pops2<M> for Gathered<M> {
     #[inline(always)]
-    fn get(&self, s: usize, a: usize) -> Lanes<N> {
-        self.0[s][a]
+    fn get(&self, a: usize) -> Lanes<M> {
+        self.0[a]
     }
     #[inline(always)]
-    fn set(&mut self, s: usize, a: usize, v: Lanes<N>) {
-        self.0[s][a] = v;
+    fn set(&mut self, a: usize, v: Lanes<M>) {
+        self.0[a] = v;
     }
 }
 
-/// Collides and streams the bulk nodes `x .. x + N` of a row.
+/// Collides and streams the bulk nodes `x .. x + N` of a row (`M = 2N` lanes).
 ///
 /// # Safety
 /// The nodes must be bulk nodes of the row the offsets belong to.
 #[inline(always)]
-unsafe fn bulk<const N: usize>(
+unsafe fn bulk<const N: usize, const M: usize>(
     p: &Shared,
     k: &Consts,
     (load, store, dens): (&[isize; Q], &[isize; Q], &[isize; Q]),
@@ -427,13 +467,15 @@ unsafe fn bulk<const N: usize>(
             }
             other[s] = pair_gradient(d);
         }
+        let rho = interleave::<N, M>(rho[0], rho[1]);
+        let pull = [0, 1, 2].map(|d| interleave::<N, M>(other[1][d], other[0][d]));
         let mut io = RowBundle {
             f: p.f,
             load,
             store,
-            x: xi,
+            x2: 2 * xi,
         };
-        collide(&mut io, rho, other, [Lanes::<N>::splat(0.0); 3], k);
+        collide::<M>(&mut io, rho, pull, [Lanes::<M>::splat(0.0); 3], k);
     }
 }
 
@@ -458,7 +500,12 @@ impl<'a, const N: usize> Specials<'a, N> {
     /// # Safety
     /// `sp` must be a special node of the sweep's plan, in that row.
     #[inline(always)]
-    unsafe fn push(&mut self, s: &Sweep<'_>, sp: &'a Special, (y, z, row0): (usize, usize, usize)) {
+    unsafe fn push<const M: usize>(
+        &mut self,
+        s: &Sweep<'_>,
+        sp: &'a Special,
+        (y, z, row0): (usize, usize, usize),
+    ) {
         let x = sp.idx as usize - row0;
         let mut nbr = [0usize; Q];
         for (a, v) in nbr.iter_mut().enumerate() {
@@ -468,7 +515,7 @@ impl<'a, const N: usize> Specials<'a, N> {
         self.len += 1;
         if self.len == N {
             // SAFETY: forwarded.
-            unsafe { self.flush(s) };
+            unsafe { self.flush::<M>(s) };
         }
     }
 
@@ -478,7 +525,7 @@ impl<'a, const N: usize> Specials<'a, N> {
     /// # Safety
     /// As for [`Specials::push`].
     #[inline(always)]
-    unsafe fn flush(&mut self, s: &Sweep<'_>) {
+    unsafe fn flush<const M: usize>(&mut self, s: &Sweep<'_>) {
         if self.len == 0 {
             return;
         }
@@ -487,21 +534,21 @@ impl<'a, const N: usize> Specials<'a, N> {
         let first = self.nodes[0].unwrap();
         // SAFETY: every index lies inside the lattice; the slots are these nodes' alone.
         unsafe {
-            let mut f = Gathered([[Lanes::<N>::splat(0.0); Q]; 2]);
+            let mut f = Gathered([Lanes::<M>::splat(0.0); Q]);
             let mut rho = [Lanes::<N>::splat(0.0); 2];
             let mut d = [[Lanes::<N>::splat(0.0); 9]; 2];
-            let mut wall = [Lanes::<N>::splat(0.0); 3];
+            let mut wall = [Lanes::<M>::splat(0.0); 3];
             for l in 0..N {
                 let (sp, nbr) = self.nodes[l].unwrap_or(first);
                 let idx = sp.idx as usize;
                 for c in 0..2 {
                     for a in 0..Q {
                         let at = if s.swapped {
-                            OPP[a] * n + nbr[OPP[a]]
+                            OPP[a] * n + 2 * nbr[OPP[a]] + c
                         } else {
-                            a * n + idx
+                            a * n + 2 * idx + c
                         };
-                        f.0[c][a].0[l] = *p.f[c].add(at);
+                        f.0[a].0[2 * l + c] = *p.f.add(at);
                     }
                     rho[c].0[l] = *p.rho[c].add(idx);
                     for q in 0..9 {
@@ -510,11 +557,14 @@ impl<'a, const N: usize> Specials<'a, N> {
                     }
                 }
                 for k in 0..3 {
-                    wall[k].0[l] = sp.wall[k];
+                    wall[k].0[2 * l] = sp.wall[k];
+                    wall[k].0[2 * l + 1] = sp.wall[k];
                 }
             }
             let other = [pair_gradient(d[0]), pair_gradient(d[1])];
-            collide(&mut f, rho, other, wall, &s.k);
+            let rho = interleave::<N, M>(rho[0], rho[1]);
+            let pull = [0, 1, 2].map(|k| interleave::<N, M>(other[1][k], other[0][k]));
+            collide::<M>(&mut f, rho, pull, wall, &s.k);
             for l in 0..self.len {
                 let (sp, nbr) = self.nodes[l].unwrap();
                 let idx = sp.idx as usize;
@@ -522,12 +572,12 @@ impl<'a, const N: usize> Specials<'a, N> {
                     for a in 0..Q {
                         let wall = sp.solid_links & (1 << a) != 0;
                         let at = match (s.swapped, wall) {
-                            (false, false) => OPP[a] * n + idx,
-                            (false, true) => a * n + nbr[a],
-                            (true, false) => a * n + nbr[a],
-                            (true, true) => OPP[a] * n + idx,
+                            (false, false) => OPP[a] * n + 2 * idx + c,
+                            (false, true) => a * n + 2 * nbr[a] + c,
+                            (true, false) => a * n + 2 * nbr[a] + c,
+                            (true, true) => OPP[a] * n + 2 * idx + c,
                         };
-                        *p.f[c].add(at) = f.0[c][a].0[l];
+                        *p.f.add(at) = f.0[a].0[2 * l + c];
                     }
                 }
             }
@@ -537,20 +587,31 @@ impl<'a, const N: usize> Specials<'a, N> {
     }
 }
 
-/// Sums the densities of plane z from layout `swapped` into `out`.
+/// Sums the densities of plane z from layout `swapped` into `out` (`M = 2N`).
 ///
 /// # Safety
 /// No sweep may write the plane's populations meanwhile; `out` has room for the lattice.
 #[inline(always)]
-unsafe fn densities_plane<const N: usize>(
+unsafe fn densities_plane<const N: usize, const M: usize>(
     plan: &Plan,
-    f: [*const Real; 2],
+    f: *const Real,
     out: [*mut Real; 2],
     z: usize,
     swapped: bool,
 ) {
     let [nx, ny, _] = plan.dims;
     let n = plan.stride;
+    #[inline(always)]
+    unsafe fn sum<const K: usize>(f: *const Real, load: &[isize; Q], x2: isize) -> Lanes<K> {
+        // SAFETY: forwarded from the caller.
+        unsafe {
+            let mut r = Lanes::<K>::load(f.offset(load[0] + x2));
+            for a in 1..Q {
+                r = r + Lanes::<K>::load(f.offset(load[a] + x2));
+            }
+            r
+        }
+    }
     for y in 0..ny {
         let row = y + ny * z;
         let row0 = row * nx;
@@ -561,23 +622,17 @@ unsafe fn densities_plane<const N: usize>(
                 let (xs, xe) = (xs as usize, xe as usize);
                 let mut x = xs;
                 while x + N <= xe {
-                    for c in 0..2 {
-                        let mut r = Lanes::<N>::load(f[c].offset(load[0] + x as isize));
-                        for a in 1..Q {
-                            r = r + Lanes::<N>::load(f[c].offset(load[a] + x as isize));
-                        }
-                        r.store(out[c].add(row0 + x));
+                    let r = sum::<M>(f, &load, 2 * x as isize);
+                    for l in 0..N {
+                        *out[0].add(row0 + x + l) = r.0[2 * l];
+                        *out[1].add(row0 + x + l) = r.0[2 * l + 1];
                     }
                     x += N;
                 }
                 while x < xe {
-                    for c in 0..2 {
-                        let mut r = *f[c].offset(load[0] + x as isize);
-                        for a in 1..Q {
-                            r += *f[c].offset(load[a] + x as isize);
-                        }
-                        *out[c].add(row0 + x) = r;
-                    }
+                    let r = sum::<2>(f, &load, 2 * x as isize);
+                    *out[0].add(row0 + x) = r.0[0];
+                    *out[1].add(row0 + x) = r.0[1];
                     x += 1;
                 }
             }
@@ -587,14 +642,14 @@ unsafe fn densities_plane<const N: usize>(
                 for c in 0..2 {
                     let at = |a: usize| {
                         if swapped {
-                            OPP[a] * n + neighbour(plan.dims, x, y, z, OPP[a])
+                            OPP[a] * n + 2 * neighbour(plan.dims, x, y, z, OPP[a]) + c
                         } else {
-                            a * n + idx
+                            a * n + 2 * idx + c
                         }
                     };
-                    let mut r = *f[c].add(at(0));
+                    let mut r = *f.add(at(0));
                     for a in 1..Q {
-                        r += *f[c].add(at(a));
+                        r += *f.add(at(a));
                     }
                     *out[c].add(idx) = r;
                 }
@@ -609,7 +664,7 @@ unsafe fn densities_plane<const N: usize>(
 /// The sweep's pointers must address a lattice of the plan's size, and no other thread
 /// may touch this plane's nodes' slots meanwhile.
 #[inline(always)]
-unsafe fn plane<const N: usize>(s: &Sweep<'_>, z: usize) {
+unsafe fn plane<const N: usize, const M: usize>(s: &Sweep<'_>, z: usize) {
     let [nx, ny, _] = s.plan.dims;
     let mut specials = Specials::<N>::new();
     for y in 0..ny {
@@ -623,21 +678,21 @@ unsafe fn plane<const N: usize>(s: &Sweep<'_>, z: usize) {
                 let (xs, xe) = (xs as usize, xe as usize);
                 let mut x = xs;
                 while x + N <= xe {
-                    bulk::<N>(&s.p, &s.k, offsets, own, x);
+                    bulk::<N, M>(&s.p, &s.k, offsets, own, x);
                     x += N;
                 }
                 while x < xe {
-                    bulk::<1>(&s.p, &s.k, offsets, own, x);
+                    bulk::<1, 2>(&s.p, &s.k, offsets, own, x);
                     x += 1;
                 }
             }
             for sp in s.plan.specials_of(row) {
-                specials.push(s, sp, (y, z, own));
+                specials.push::<M>(s, sp, (y, z, own));
             }
         }
     }
     // SAFETY: as above.
-    unsafe { specials.flush(s) };
+    unsafe { specials.flush::<M>(s) };
 }
 
 /// Sweeps planes `z0 .. z1` and sums the next densities of `z0 + 1 ..= z1 − 2` behind.
@@ -645,15 +700,15 @@ unsafe fn plane<const N: usize>(s: &Sweep<'_>, z: usize) {
 /// # Safety
 /// As for [`plane`], for the slab; other threads may sweep other slabs.
 #[inline(always)]
-unsafe fn slab<const N: usize>(s: &Sweep<'_>, z0: usize, z1: usize) {
-    let f = s.p.f.map(|p| p as *const Real);
+unsafe fn slab<const N: usize, const M: usize>(s: &Sweep<'_>, z0: usize, z1: usize) {
+    let f = s.p.f as *const Real;
     for z in z0..z1 {
         // SAFETY: forwarded; plane z − 1's next populations were all written by planes
         // z − 2 ..= z of this slab.
         unsafe {
-            plane::<N>(s, z);
+            plane::<N, M>(s, z);
             if z >= z0 + 2 {
-                densities_plane::<N>(s.plan, f, s.p.next, z - 1, !s.swapped);
+                densities_plane::<N, M>(s.plan, f, s.p.next, z - 1, !s.swapped);
             }
         }
     }
@@ -671,7 +726,7 @@ pub(super) unsafe fn slab_for(isa: Isa, s: &Sweep<'_>, z0: usize, z1: usize) {
             Isa::Avx512 => slab_avx512(s, z0, z1),
             #[cfg(target_arch = "x86_64")]
             Isa::Avx2 => slab_avx2(s, z0, z1),
-            _ => slab::<2>(s, z0, z1),
+            _ => slab::<2, 4>(s, z0, z1),
         }
     }
 }
@@ -683,7 +738,7 @@ pub(super) unsafe fn slab_for(isa: Isa, s: &Sweep<'_>, z0: usize, z1: usize) {
 pub(super) unsafe fn densities_for(
     isa: Isa,
     plan: &Plan,
-    f: [*const Real; 2],
+    f: *const Real,
     out: [*mut Real; 2],
     z: usize,
     swapped: bool,
@@ -695,7 +750,7 @@ pub(super) unsafe fn densities_for(
             Isa::Avx512 => densities_avx512(plan, f, out, z, swapped),
             #[cfg(target_arch = "x86_64")]
             Isa::Avx2 => densities_avx2(plan, f, out, z, swapped),
-            _ => densities_plane::<2>(plan, f, out, z, swapped),
+            _ => densities_plane::<2, 4>(plan, f, out, z, swapped),
         }
     }
 }
@@ -704,38 +759,38 @@ pub(super) unsafe fn densities_for(
 #[target_feature(enable = "avx2,fma")]
 unsafe fn slab_avx2(s: &Sweep<'_>, z0: usize, z1: usize) {
     // SAFETY: forwarded.
-    unsafe { slab::<4>(s, z0, z1) }
+    unsafe { slab::<4, 8>(s, z0, z1) }
 }
 
 #[cfg(all(target_arch = "x86_64", feature = "avx512"))]
 #[target_feature(enable = "avx512f,avx2,fma")]
 unsafe fn slab_avx512(s: &Sweep<'_>, z0: usize, z1: usize) {
     // SAFETY: forwarded.
-    unsafe { slab::<8>(s, z0, z1) }
+    unsafe { slab::<8, 16>(s, z0, z1) }
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn densities_avx2(
     plan: &Plan,
-    f: [*const Real; 2],
+    f: *const Real,
     out: [*mut Real; 2],
     z: usize,
     swapped: bool,
 ) {
     // SAFETY: forwarded.
-    unsafe { densities_plane::<4>(plan, f, out, z, swapped) }
+    unsafe { densities_plane::<4, 8>(plan, f, out, z, swapped) }
 }
 
 #[cfg(all(target_arch = "x86_64", feature = "avx512"))]
 #[target_feature(enable = "avx512f,avx2,fma")]
 unsafe fn densities_avx512(
     plan: &Plan,
-    f: [*const Real; 2],
+    f: *const Real,
     out: [*mut Real; 2],
     z: usize,
     swapped: bool,
 ) {
     // SAFETY: forwarded.
-    unsafe { densities_plane::<8>(plan, f, out, z, swapped) }
+    unsafe { densities_plane::<8, 16>(plan, f, out, z, swapped) }
 }

@@ -5,9 +5,9 @@
 //! ψ = ρ) and the fluid–solid adhesion `G_s^σ` (Eq. 20); an external acceleration per
 //! component. Periodic in every direction, halfway bounce-back on solid nodes.
 //!
-//! Each step is one sweep over the lattice (`kernel`): each component's populations
-//! stored as structure of arrays and streamed in place by the AA pattern, as the
-//! single-phase engine's; bulk nodes in vector bundles of the instruction set found at
+//! Each step is one sweep over the lattice (`kernel`): the populations stored as
+//! structure of arrays (both components interleaved in each direction's array) and
+//! streamed in place by the AA pattern, as the single-phase engine's; bulk nodes in vector bundles of the instruction set found at
 //! run time; the next step's densities summed behind the sweep while its planes are in
 //! cache. No reduction crosses nodes, so the result does not depend on the thread
 //! count.
@@ -113,8 +113,9 @@ pub struct TwoComponent {
     dims: [usize; 3],
     solid: Vec<bool>,
     plan: kernel::Plan,
-    /// Each component's populations, in the AA pattern's layout (`kernel`).
-    f: [PopulationField; 2],
+    /// Both components' populations, interleaved (`f[a * stride + 2 node + σ]`), in the
+    /// AA pattern's layout (`kernel`).
+    f: PopulationField,
     /// Whether the layout is the swapped one (after an odd number of sweeps since the
     /// last (re)initialisation).
     swapped: bool,
@@ -181,11 +182,11 @@ impl TwoComponent {
             n < u32::MAX as usize,
             "lattice too large for 32-bit node indices"
         );
-        let stride = crate::field::stride_for(n);
+        let stride = crate::field::stride_for(2 * n);
         let mut this = Self {
             dims,
             plan: kernel::Plan::new(dims, &solid, stride),
-            f: [PopulationField::new(n), PopulationField::new(n)],
+            f: PopulationField::new(2 * n),
             swapped: false,
             rho: [vec![0.0; n], vec![0.0; n]],
             next_rho: [vec![0.0; n], vec![0.0; n]],
@@ -206,22 +207,21 @@ impl TwoComponent {
         let n = self.solid.len();
         let stride = self.plan.stride;
         let solid = &self.solid;
-        let [f0, f1] = &mut self.f;
+        let f = &mut self.f;
         let run = || {
-            for (s, fs) in [f0, f1].into_iter().enumerate() {
-                fs.as_mut_slice()
-                    .par_chunks_mut(stride)
-                    .enumerate()
-                    .for_each(|(q, dir)| {
-                        for (i, v) in dir.iter_mut().enumerate() {
-                            *v = if i >= n || solid[i] {
-                                0.0
-                            } else {
-                                feq(q, density(i)[s], [0.0; 3])
-                            };
-                        }
-                    });
-            }
+            f.as_mut_slice()
+                .par_chunks_mut(stride)
+                .enumerate()
+                .for_each(|(q, dir)| {
+                    for (i, v) in dir.iter_mut().enumerate() {
+                        let (node, s) = (i / 2, i % 2);
+                        *v = if node >= n || solid[node] {
+                            0.0
+                        } else {
+                            feq(q, density(node)[s], [0.0; 3])
+                        };
+                    }
+                });
         };
         install_on(self.pool.as_ref(), run);
         self.swapped = false;
@@ -289,12 +289,12 @@ impl TwoComponent {
             return 0.0;
         }
         let n = self.plan.stride;
-        let f = self.f[s].as_slice();
+        let f = self.f.as_slice();
         if self.swapped {
             let from = Self::neighbour(self.dims, i, C[OPP[q]]);
-            f[OPP[q] * n + from]
+            f[OPP[q] * n + 2 * from + s]
         } else {
-            f[q * n + i]
+            f[q * n + 2 * i + s]
         }
     }
 
@@ -334,17 +334,17 @@ impl TwoComponent {
             ));
         }
         let stride = self.plan.stride;
-        for (s, fs) in self.f.iter_mut().enumerate() {
-            let src = &state.populations[s];
-            fs.as_mut_slice()
-                .par_chunks_mut(stride)
-                .enumerate()
-                .for_each(|(q, dir)| {
-                    for (i, v) in dir.iter_mut().enumerate() {
-                        *v = if i < n { src[i * Q + q] } else { 0.0 };
-                    }
-                });
-        }
+        let src = &state.populations;
+        self.f
+            .as_mut_slice()
+            .par_chunks_mut(stride)
+            .enumerate()
+            .for_each(|(q, dir)| {
+                for (i, v) in dir.iter_mut().enumerate() {
+                    let (node, s) = (i / 2, i % 2);
+                    *v = if node < n { src[s][node * Q + q] } else { 0.0 };
+                }
+            });
         self.swapped = false;
         self.steps = state.steps;
         self.densities();
@@ -365,8 +365,7 @@ impl TwoComponent {
     /// Sums the densities of the current state into `rho`.
     fn densities(&mut self) {
         let (plan, isa, swapped) = (&self.plan, self.isa, self.swapped);
-        let f = [0, 1].map(|s| self.f[s].as_slice().as_ptr());
-        let f = [Ptr(f[0] as *mut Real), Ptr(f[1] as *mut Real)];
+        let f = Ptr(self.f.as_slice().as_ptr() as *mut Real);
         let out = [Ptr(self.rho[0].as_mut_ptr()), Ptr(self.rho[1].as_mut_ptr())];
         let nz = self.dims[2];
         let run = || {
@@ -377,7 +376,7 @@ impl TwoComponent {
                     kernel::densities_for(
                         isa,
                         plan,
-                        f.map(|p| p.0 as *const Real),
+                        f.0 as *const Real,
                         out.map(|p| p.0),
                         z,
                         swapped,
@@ -467,10 +466,7 @@ impl TwoComponent {
             .map(|k| (k * nz / slabs, (k + 1) * nz / slabs))
             .collect();
         let (isa, swapped) = (self.isa, self.swapped);
-        let f = [
-            self.f[0].as_mut_slice().as_mut_ptr(),
-            self.f[1].as_mut_slice().as_mut_ptr(),
-        ];
+        let f = self.f.as_mut_slice().as_mut_ptr();
         let sweep = kernel::Sweep {
             plan: &self.plan,
             k: kernel::Consts::new(&self.params),
@@ -492,7 +488,7 @@ impl TwoComponent {
             // The next densities of each slab's first and last planes, now that their
             // neighbouring slabs have swept.
             bounds.par_iter().for_each(|&(z0, z1)| {
-                let f = sweep.p.f.map(|p| p as *const Real);
+                let f = sweep.p.f as *const Real;
                 let ends = [z0, z1 - 1];
                 let ends = if z1 - 1 == z0 { &ends[..1] } else { &ends[..] };
                 for &z in ends {
