@@ -228,6 +228,26 @@ fn lanes_of<const M: usize>(c: &[Real; MAX_LANES]) -> Lanes<M> {
     Lanes(std::array::from_fn(|l| c[l]))
 }
 
+/// The index of `f_a` of component `s` at `node` in the interleaved field.
+#[inline(always)]
+pub(super) fn slot(stride: usize, a: usize, node: usize, s: usize) -> usize {
+    a * stride + 2 * node + s
+}
+
+/// A bundle's lanes from its nodes' per-component densities `rho[σ]` and gradients
+/// `other[σ]` (`Σ_a w_a ρ_σ(x + e_a) e_a`): each lane's density, and the gradient of
+/// its *other* component (what pulls on it, Eq. 19).
+#[inline(always)]
+fn lane_inputs<const N: usize, const M: usize>(
+    rho: [Lanes<N>; 2],
+    other: [[Lanes<N>; 3]; 2],
+) -> (Lanes<M>, [Lanes<M>; 3]) {
+    (
+        interleave::<N, M>(rho[0], rho[1]),
+        [0, 1, 2].map(|d| interleave::<N, M>(other[1][d], other[0][d])),
+    )
+}
+
 /// Where a collision reads and writes the populations of a bundle, both components
 /// interleaved lane by lane: `get(a)` is `f_a`, `set(a, v)` stores `f*_a`. The
 /// collision reads both members of an opposite pair before it writes either.
@@ -333,14 +353,13 @@ fn collide<const M: usize>(
             u[d] = common + force[d] * shift;
         }
     }
-    let us = u;
-    let base = L::<M>::splat(1.0) - (us[0] * us[0] + us[1] * us[1] + us[2] * us[2]) * 1.5;
-    let cu = pair_dots(us);
+    let base = L::<M>::splat(1.0) - (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]) * 1.5;
+    let cu = pair_dots(u);
     // Guo's source (explicit forcing): rest −3 w (u·F); per pair
     // S⁺ = w (9 (c·u)(c·F) − 3 u·F), S⁻ = 3 w (c·F); scaled by 1 − ω/2.
     let (keep, cf, uf) = if k.explicit {
         let fs = force;
-        let uf = us[0] * fs[0] + us[1] * fs[1] + us[2] * fs[2];
+        let uf = u[0] * fs[0] + u[1] * fs[1] + u[2] * fs[2];
         (L::<M>::splat(1.0) - omega * 0.5, pair_dots(fs), uf)
     } else {
         (
@@ -467,8 +486,7 @@ unsafe fn bulk<const N: usize, const M: usize>(
             }
             other[s] = pair_gradient(d);
         }
-        let rho = interleave::<N, M>(rho[0], rho[1]);
-        let pull = [0, 1, 2].map(|d| interleave::<N, M>(other[1][d], other[0][d]));
+        let (rho, pull) = lane_inputs::<N, M>(rho, other);
         let mut io = RowBundle {
             f: p.f,
             load,
@@ -544,9 +562,9 @@ impl<'a, const N: usize> Specials<'a, N> {
                 for c in 0..2 {
                     for a in 0..Q {
                         let at = if s.swapped {
-                            OPP[a] * n + 2 * nbr[OPP[a]] + c
+                            slot(n, OPP[a], nbr[OPP[a]], c)
                         } else {
-                            a * n + 2 * idx + c
+                            slot(n, a, idx, c)
                         };
                         f.0[a].0[2 * l + c] = *p.f.add(at);
                     }
@@ -562,8 +580,7 @@ impl<'a, const N: usize> Specials<'a, N> {
                 }
             }
             let other = [pair_gradient(d[0]), pair_gradient(d[1])];
-            let rho = interleave::<N, M>(rho[0], rho[1]);
-            let pull = [0, 1, 2].map(|k| interleave::<N, M>(other[1][k], other[0][k]));
+            let (rho, pull) = lane_inputs::<N, M>(rho, other);
             collide::<M>(&mut f, rho, pull, wall, &s.k);
             for l in 0..self.len {
                 let (sp, nbr) = self.nodes[l].unwrap();
@@ -572,10 +589,8 @@ impl<'a, const N: usize> Specials<'a, N> {
                     for a in 0..Q {
                         let wall = sp.solid_links & (1 << a) != 0;
                         let at = match (s.swapped, wall) {
-                            (false, false) => OPP[a] * n + 2 * idx + c,
-                            (false, true) => a * n + 2 * nbr[a] + c,
-                            (true, false) => a * n + 2 * nbr[a] + c,
-                            (true, true) => OPP[a] * n + 2 * idx + c,
+                            (false, false) | (true, true) => slot(n, OPP[a], idx, c),
+                            (false, true) | (true, false) => slot(n, a, nbr[a], c),
                         };
                         *p.f.add(at) = f.0[a].0[2 * l + c];
                     }
@@ -601,15 +616,25 @@ unsafe fn densities_plane<const N: usize, const M: usize>(
 ) {
     let [nx, ny, _] = plan.dims;
     let n = plan.stride;
+    /// Sums nodes `at .. at + K` (`L = 2K` lanes) and stores each component's density.
     #[inline(always)]
-    unsafe fn sum<const K: usize>(f: *const Real, load: &[isize; Q], x2: isize) -> Lanes<K> {
+    unsafe fn sum<const K: usize, const L: usize>(
+        f: *const Real,
+        load: &[isize; Q],
+        out: [*mut Real; 2],
+        (at, x): (usize, usize),
+    ) {
         // SAFETY: forwarded from the caller.
         unsafe {
-            let mut r = Lanes::<K>::load(f.offset(load[0] + x2));
+            let x2 = 2 * x as isize;
+            let mut r = Lanes::<L>::load(f.offset(load[0] + x2));
             for a in 1..Q {
-                r = r + Lanes::<K>::load(f.offset(load[a] + x2));
+                r = r + Lanes::<L>::load(f.offset(load[a] + x2));
             }
-            r
+            for l in 0..K {
+                *out[0].add(at + l) = r.0[2 * l];
+                *out[1].add(at + l) = r.0[2 * l + 1];
+            }
         }
     }
     for y in 0..ny {
@@ -622,17 +647,11 @@ unsafe fn densities_plane<const N: usize, const M: usize>(
                 let (xs, xe) = (xs as usize, xe as usize);
                 let mut x = xs;
                 while x + N <= xe {
-                    let r = sum::<M>(f, &load, 2 * x as isize);
-                    for l in 0..N {
-                        *out[0].add(row0 + x + l) = r.0[2 * l];
-                        *out[1].add(row0 + x + l) = r.0[2 * l + 1];
-                    }
+                    sum::<N, M>(f, &load, out, (row0 + x, x));
                     x += N;
                 }
                 while x < xe {
-                    let r = sum::<2>(f, &load, 2 * x as isize);
-                    *out[0].add(row0 + x) = r.0[0];
-                    *out[1].add(row0 + x) = r.0[1];
+                    sum::<1, 2>(f, &load, out, (row0 + x, x));
                     x += 1;
                 }
             }
@@ -642,9 +661,9 @@ unsafe fn densities_plane<const N: usize, const M: usize>(
                 for c in 0..2 {
                     let at = |a: usize| {
                         if swapped {
-                            OPP[a] * n + 2 * neighbour(plan.dims, x, y, z, OPP[a]) + c
+                            slot(n, OPP[a], neighbour(plan.dims, x, y, z, OPP[a]), c)
                         } else {
-                            a * n + 2 * idx + c
+                            slot(n, a, idx, c)
                         }
                     };
                     let mut r = *f.add(at(0));

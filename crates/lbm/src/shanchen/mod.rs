@@ -7,9 +7,9 @@
 //!
 //! Each step is one sweep over the lattice (`kernel`): the populations stored as
 //! structure of arrays (both components interleaved in each direction's array) and
-//! streamed in place by the AA pattern, as the single-phase engine's; bulk nodes in vector bundles of the instruction set found at
-//! run time; the next step's densities summed behind the sweep while its planes are in
-//! cache. No reduction crosses nodes, so the result does not depend on the thread
+//! streamed in place by the AA pattern, as the single-phase engine's; bulk nodes in
+//! vector bundles of the instruction set found at run time; the next step's densities
+//! summed behind the sweep while its planes are in cache. No reduction crosses nodes, so the result does not depend on the thread
 //! count.
 
 use std::sync::Arc;
@@ -182,11 +182,11 @@ impl TwoComponent {
             n < u32::MAX as usize,
             "lattice too large for 32-bit node indices"
         );
-        let stride = crate::field::stride_for(2 * n);
+        let f = PopulationField::new(2 * n);
         let mut this = Self {
             dims,
-            plan: kernel::Plan::new(dims, &solid, stride),
-            f: PopulationField::new(2 * n),
+            plan: kernel::Plan::new(dims, &solid, f.stride()),
+            f,
             swapped: false,
             rho: [vec![0.0; n], vec![0.0; n]],
             next_rho: [vec![0.0; n], vec![0.0; n]],
@@ -292,9 +292,9 @@ impl TwoComponent {
         let f = self.f.as_slice();
         if self.swapped {
             let from = Self::neighbour(self.dims, i, C[OPP[q]]);
-            f[OPP[q] * n + 2 * from + s]
+            f[kernel::slot(n, OPP[q], from, s)]
         } else {
-            f[q * n + 2 * i + s]
+            f[kernel::slot(n, q, i, s)]
         }
     }
 
