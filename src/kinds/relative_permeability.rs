@@ -1308,7 +1308,7 @@ struct RelpermModel {
 
 /// The phase field of water at node `i` (0 in bulk oil, 1 in bulk water).
 fn phase(sim: &TwoComponent, t: &TwoPhaseSection, i: usize) -> f64 {
-    let (a, b) = (sim.density(0)[i], sim.density(1)[i]);
+    let [a, b] = sim.density_at(i);
     if a + b <= 0.0 {
         return 0.0;
     }

@@ -50,7 +50,7 @@ fn phase(sim: &TwoComponent, i: usize) -> f64 {
 
 /// [`phase`] for the bulk densities `(hi, lo)`.
 fn phase_of(sim: &TwoComponent, i: usize, (hi, lo): (f64, f64)) -> f64 {
-    let (a, b) = (sim.density(0)[i], sim.density(1)[i]);
+    let [a, b] = sim.density_at(i);
     if a + b == 0.0 {
         return 0.0;
     }
@@ -733,7 +733,7 @@ fn coexistence_with(
     for _ in 0..steps {
         sim.step();
     }
-    (sim.density(0)[32], sim.density(1)[32])
+    { let [a, b] = sim.density_at(32); (a, b) }
 }
 
 /// σ of drops of radii 10, 14, 18 (Δp = σ/R through the origin) at `tau`, `g`, from
@@ -763,7 +763,7 @@ fn surface_tension(tau: f64, g: f64, (hi, lo): (f64, f64), steps: u64) -> (f64, 
         let bulk = (hi - lo) / (hi + lo);
         let area: f64 = (0..n * n)
             .map(|i| {
-                let (a, b) = (sim.density(0)[i], sim.density(1)[i]);
+                let [a, b] = sim.density_at(i);
                 (((a - b) / (a + b) / bulk + 1.0) / 2.0).clamp(0.0, 1.0)
             })
             .sum();

@@ -3,17 +3,19 @@
 //! in vector bundles, and the densities of the next step summed behind the sweep.
 //!
 //! **Layout.** Both components' populations are one [`PopulationField`] of `2 n`
-//! values per direction, the components interleaved (`f[a * stride + 2 node + σ]`): a
-//! bundle of `N` nodes reads each direction as `M = 2N` consecutive values, one stream
-//! per direction instead of one per direction and component, and collides its lanes —
-//! each a (node, component) pair — as one vector (the cross-component sums by swapping
-//! a lane with its partner). After an even number of sweeps each node holds its own
-//! `f_a` in slot `a` (natural); after an odd number `f_a` of node x sits in slot `ā` of
-//! node `x − e_a` (swapped). A sweep over the natural layout reads a node's own slots and
-//! writes `f*_a` into its slot `ā`; over the swapped layout it reads from slot `ā` of
-//! `x − e_a` and writes `f*_a` into slot `a` of `x + e_a`. Each node reads and writes the
-//! same 19 slots per component, and no two nodes share one, so the nodes of a sweep may
-//! run in any order or concurrently.
+//! values per direction, the components interleaved (`f[a * stride + 2 node + σ]`), and
+//! the densities likewise: a sweep reads each direction as one sequential stream, not
+//! one per component (the number of streams, not the bytes, limited the sweep with
+//! separate arrays; docs/performance.md). A bundle of `N` nodes loads each direction's
+//! `2N` values as two vectors (the *memory form*) and unpacks them into one vector per
+//! component (the *component form*, [`unpack`]) where the moments and equilibria are
+//! formed; the relaxation runs in memory form. After an even number of sweeps each node
+//! holds its own `f_a` in slot `a` (natural); after an odd number `f_a` of node x sits
+//! in slot `ā` of node `x − e_a` (swapped). A sweep over the natural layout reads a
+//! node's own slots and writes `f*_a` into its slot `ā`; over the swapped layout it
+//! reads from slot `ā` of `x − e_a` and writes `f*_a` into slot `a` of `x + e_a`. Each
+//! node reads and writes the same 19 slots per component, and no two nodes share one, so
+//! the nodes of a sweep may run in any order or concurrently.
 //!
 //! **Walls.** Halfway bounce-back: on the natural sweep `f*_a` of a link into a solid
 //! node goes into that solid node's slot `a` (where the swapped sweep reads `f_ā`), on
@@ -28,9 +30,11 @@
 //! summed after all slabs have swept. The densities are double-buffered: the sweep
 //! reads the current ones while the next ones are written.
 //!
-//! Every node's arithmetic is the same whichever thread or bundle runs it (bundles are
-//! fixed by the geometry, no fused multiply-add is used, and a node's two lanes compute
-//! the same commutative sums), so the result does not depend on the thread count.
+//! **Collision.** The forcing and relaxation are fixed per sweep and compiled into it
+//! (no branch in the bulk). Every node's arithmetic is the same whichever thread or
+//! bundle runs it (bundles are fixed by the geometry, no fused multiply-add is used,
+//! and the sums over both components are formed once per node), so the result does not
+//! depend on the thread count.
 
 use crate::Real;
 use crate::lanes::Lanes;
@@ -38,6 +42,7 @@ use crate::lattice::{C, OPP, Q, W};
 use crate::streaming::{Isa, RunCutter, neighbour, wrap};
 
 use super::{Forcing, Relaxation, TwoComponentParams};
+
 
 /// A fluid node that is not in a bulk run: next to a solid node or on the periodic
 /// seam of x.
@@ -120,34 +125,30 @@ impl Plan {
 }
 
 /// The constants of the collision.
+/// The constants of the collision.
 #[derive(Clone, Copy)]
 pub(super) struct Consts {
     tau: [Real; 2],
+    omega: [Real; 2],
+    /// `1 − ω_σ`.
+    keep: [Real; 2],
     g: Real,
+    g_solid: [Real; 2],
+    acceleration: [[Real; 3]; 2],
     explicit: bool,
     /// [`Relaxation::Mixture`] (when τ₀ ≠ τ₁): `(d, 1/(1 − 2d))`.
     mixture: Option<(Real, Real)>,
-    /// Per-component constants repeated lane pair by lane pair (`[c₀, c₁, c₀, c₁, …]`),
-    /// for bundles of up to [`MAX_LANES`] lanes.
-    tau_l: [Real; MAX_LANES],
-    omega_l: [Real; MAX_LANES],
-    g_solid_l: [Real; MAX_LANES],
-    acceleration_l: [[Real; MAX_LANES]; 3],
-}
-
-/// The widest bundle: 8 nodes × 2 components (AVX-512).
-const MAX_LANES: usize = 16;
-
-/// `[c[0], c[1], c[0], c[1], …]`.
-fn by_lane(c: [Real; 2]) -> [Real; MAX_LANES] {
-    std::array::from_fn(|l| c[l % 2])
 }
 
 impl Consts {
     pub(super) fn new(p: &TwoComponentParams) -> Self {
         Self {
             tau: p.tau,
+            omega: p.tau.map(|t| 1.0 / t),
+            keep: p.tau.map(|t| 1.0 - 1.0 / t),
             g: p.g,
+            g_solid: p.g_solid,
+            acceleration: p.acceleration,
             explicit: p.forcing == Forcing::Explicit,
             mixture: match p.relaxation {
                 Relaxation::Mixture { dissolved } if p.tau[0] != p.tau[1] => {
@@ -155,11 +156,6 @@ impl Consts {
                 }
                 _ => None,
             },
-            tau_l: by_lane(p.tau),
-            omega_l: by_lane(p.tau.map(|t| 1.0 / t)),
-            g_solid_l: by_lane(p.g_solid),
-            acceleration_l: [0, 1, 2]
-                .map(|d| by_lane([p.acceleration[0][d], p.acceleration[1][d]])),
         }
     }
 }
@@ -169,10 +165,10 @@ impl Consts {
 pub(super) struct Shared {
     /// Both components' populations, interleaved.
     pub f: *mut Real,
-    /// The current densities (read by the collisions).
-    pub rho: [*const Real; 2],
-    /// The next step's densities (written behind the sweep).
-    pub next: [*mut Real; 2],
+    /// The current densities, interleaved (read by the collisions).
+    pub rho: *const Real,
+    /// The next step's densities, interleaved (written behind the sweep).
+    pub next: *mut Real,
 }
 // SAFETY: the sweeps touch disjoint locations from different nodes (module
 // documentation), and the current densities are only read while the sweep runs.
@@ -188,44 +184,18 @@ pub(super) struct Sweep<'a> {
     pub swapped: bool,
 }
 
-/// Per-lane `num / den` where `den > 0`, else 0.
+/// Per-lane `num / den` where `den > 0`, else 0: the quotient is formed in every lane
+/// and masked, so that it stays one vector division (a select let the compiler move the
+/// division into a branch per lane).
 #[inline(always)]
 fn ratio<const N: usize>(num: Lanes<N>, den: Lanes<N>) -> Lanes<N> {
     let mut r = [0.0; N];
     for l in 0..N {
-        r[l] = if den.0[l] > 0.0 {
-            num.0[l] / den.0[l]
-        } else {
-            0.0
-        };
+        let q = num.0[l] / den.0[l];
+        let mask = if den.0[l] > 0.0 { u64::MAX } else { 0 };
+        r[l] = Real::from_bits(q.to_bits() & mask);
     }
     Lanes(r)
-}
-
-/// Each lane's partner: the other component of the same node.
-#[inline(always)]
-fn partner<const M: usize>(v: Lanes<M>) -> Lanes<M> {
-    Lanes(std::array::from_fn(|l| v.0[l ^ 1]))
-}
-
-/// Component 1's value of each node in both of its lanes.
-#[inline(always)]
-fn second<const M: usize>(v: Lanes<M>) -> Lanes<M> {
-    Lanes(std::array::from_fn(|l| v.0[l | 1]))
-}
-
-/// Node l's `a` and `b` in lanes `2l` and `2l + 1`.
-#[inline(always)]
-fn interleave<const N: usize, const M: usize>(a: Lanes<N>, b: Lanes<N>) -> Lanes<M> {
-    Lanes(std::array::from_fn(|l| {
-        if l % 2 == 0 { a.0[l / 2] } else { b.0[l / 2] }
-    }))
-}
-
-/// Loads `M` per-component constants (`[c₀, c₁, …]`).
-#[inline(always)]
-fn lanes_of<const M: usize>(c: &[Real; MAX_LANES]) -> Lanes<M> {
-    Lanes(std::array::from_fn(|l| c[l]))
 }
 
 /// The index of `f_a` of component `s` at `node` in the interleaved field.
@@ -234,26 +204,53 @@ pub(super) fn slot(stride: usize, a: usize, node: usize, s: usize) -> usize {
     a * stride + 2 * node + s
 }
 
-/// A bundle's lanes from its nodes' per-component densities `rho[σ]` and gradients
-/// `other[σ]` (`Σ_a w_a ρ_σ(x + e_a) e_a`): each lane's density, and the gradient of
-/// its *other* component (what pulls on it, Eq. 19).
+/// `N` nodes' values of both components: in memory form, the `2N` values as stored
+/// (`[a₀ b₀ a₁ b₁ …]`) split in two halves of `N` lanes; in component form, one vector
+/// per component.
+type Pair<const N: usize> = [Lanes<N>; 2];
+
+/// The memory form of `N` nodes' values into the component form, and back (the same
+/// map): lane `2i` of `lo` is lane `2i` of `x`, lane `2i + 1` that of `y`, and so on
+/// (`unpacklo`/`unpackhi` of each 128-bit lane). The component form's nodes come in the
+/// order `0, N/2, 1, N/2 + 1, …`, the same for every vector of a bundle, so the per-node
+/// arithmetic between them is unaffected.
+///
+/// `N = 4` is instantiated only by the AVX2 sweep (`slab_avx2`, `densities_avx2`), and
+/// takes the two instructions themselves: written lane by lane, the compiler's
+/// vectoriser split the kernel around them into scalar code.
 #[inline(always)]
-fn lane_inputs<const N: usize, const M: usize>(
-    rho: [Lanes<N>; 2],
-    other: [[Lanes<N>; 3]; 2],
-) -> (Lanes<M>, [Lanes<M>; 3]) {
-    (
-        interleave::<N, M>(rho[0], rho[1]),
-        [0, 1, 2].map(|d| interleave::<N, M>(other[1][d], other[0][d])),
-    )
+fn unpack<const N: usize>([x, y]: Pair<N>) -> Pair<N> {
+    if N == 1 {
+        return [x, y];
+    }
+    #[cfg(target_arch = "x86_64")]
+    if N == 4 {
+        use std::arch::x86_64::{__m256d, _mm256_unpackhi_pd, _mm256_unpacklo_pd};
+        // SAFETY: `Lanes<4>` and `__m256d` are four `f64`s alike; N = 4 runs only in
+        // code compiled for AVX2 on a processor that has it (`slab_for`).
+        unsafe {
+            let (x, y): (__m256d, __m256d) =
+                (std::mem::transmute_copy(&x), std::mem::transmute_copy(&y));
+            return [
+                std::mem::transmute_copy(&_mm256_unpacklo_pd(x, y)),
+                std::mem::transmute_copy(&_mm256_unpackhi_pd(x, y)),
+            ];
+        }
+    }
+    let (mut lo, mut hi) = ([0.0; N], [0.0; N]);
+    for l in (0..N).step_by(2) {
+        (lo[l], lo[l + 1]) = (x.0[l], y.0[l]);
+        (hi[l], hi[l + 1]) = (x.0[l + 1], y.0[l + 1]);
+    }
+    [Lanes(lo), Lanes(hi)]
 }
 
-/// Where a collision reads and writes the populations of a bundle, both components
-/// interleaved lane by lane: `get(a)` is `f_a`, `set(a, v)` stores `f*_a`. The
-/// collision reads both members of an opposite pair before it writes either.
-trait Pops2<const M: usize> {
-    fn get(&self, a: usize) -> Lanes<M>;
-    fn set(&mut self, a: usize, v: Lanes<M>);
+/// Where a collision reads and writes the populations of a bundle, in memory form
+/// ([`Pair`]): `get(a)` is `f_a`, `set(a, v)` stores `f*_a`. The collision reads both
+/// members of an opposite pair before it writes either.
+trait Pops2<const N: usize> {
+    fn get(&self, a: usize) -> Pair<N>;
+    fn set(&mut self, a: usize, v: Pair<N>);
 }
 
 /// The weight of pair k (`lattice::PAIRS` order: three axes, then six diagonals).
@@ -292,111 +289,190 @@ fn pair_momentum<const N: usize>(d: [Lanes<N>; 9]) -> [Lanes<N>; 3] {
     ]
 }
 
-/// Collides one bundle: `f` its populations (lanes: (node, component) pairs), `rho`
-/// each lane's density, `pull[d]` = `Σ_a w_a ρ_σ̄(x + e_a) e_a` of the lane's *other*
-/// component σ̄, `wall` the adhesion's sum (the same in a node's two lanes).
-/// Pair by pair, `f*_a = f_a − ω (f_a − e⁺ − e⁻)`, `f*_ā = f_ā − ω (f_ā − e⁺ + e⁻)`, with
-/// `e⁺ = w ρ (1 − 1.5 u² + 4.5 (c·u)²)` and `e⁻ = 3 w ρ (c·u)`; the explicit forcing
-/// adds `(1 − ω/2)` times Guo's source, split the same way. The sums over both
-/// components add a lane and its partner, in either order (the same value).
+/// A vector sum `Σ w_a v(x + e_a) e_a` (or `Σ f_a c_a`) of both components, in
+/// component form, from its nine pair differences in memory form.
 #[inline(always)]
-fn collide<const M: usize>(
-    f: &mut impl Pops2<M>,
-    rho: Lanes<M>,
-    pull: [Lanes<M>; 3],
-    wall: [Lanes<M>; 3],
+fn pair_sum<const N: usize>(
+    d: [Pair<N>; 9],
+    sum: impl Fn([Lanes<N>; 9]) -> [Lanes<N>; 3],
+) -> [[Lanes<N>; 3]; 2] {
+    let mut half = [[Lanes::<N>::splat(0.0); 9]; 2];
+    for q in 0..9 {
+        (half[0][q], half[1][q]) = (d[q][0], d[q][1]);
+    }
+    let halves = [sum(half[0]), sum(half[1])];
+    let mut out = [[Lanes::<N>::splat(0.0); 3]; 2];
+    for k in 0..3 {
+        [out[0][k], out[1][k]] = unpack([halves[0][k], halves[1][k]]);
+    }
+    out
+}
+
+/// Collides one bundle of `N` nodes: `f` their populations, `rho` their densities
+/// (memory form), `grad` = `Σ_a w_a ρ_σ(x + e_a) e_a` of both components (component
+/// form, [`pair_sum`]), `wall` the adhesion's sum of each node, the same in both
+/// components (memory form; read only when `WALL`). `EXPLICIT` and `MIXTURE` are the
+/// forcing and relaxation of `k` ([`Consts::explicit`], [`Consts::mixture`]), fixed per
+/// sweep.
+///
+/// The force per unit density on component σ is `a_σ = g_σ − G grad_σ̄ − G_s^σ wall`
+/// (Eqs. 19–20 and the external acceleration; `F_σ = ρ_σ a_σ`), so the velocity shift
+/// `τ_σ F_σ / ρ_σ` of Eq. 15 is `τ_σ a_σ`. Pair by pair, with `ρ̃ = ω ρ`,
+/// `f*_a = (1 − ω) f_a + w ρ̃ (1 − 1.5 u² + 4.5 (c·u)²) + 3 w ρ̃ (c·u)` and `f*_ā` the
+/// same with the last term's sign flipped; the explicit forcing adds `(1 − ω/2)` times
+/// Guo's source, split the same way. The moments and the equilibria are formed in
+/// component form, the relaxation of the populations in memory form.
+#[inline(always)]
+fn collide<const N: usize, const EXPLICIT: bool, const MIXTURE: bool, const WALL: bool>(
+    f: &mut impl Pops2<N>,
+    rho: Pair<N>,
+    grad: [[Lanes<N>; 3]; 2],
+    wall: [Pair<N>; 3],
     k: &Consts,
 ) {
     type L<const K: usize> = Lanes<K>;
-    let g_solid = lanes_of::<M>(&k.g_solid_l);
-    let mut force = [L::<M>::splat(0.0); 3];
-    for d in 0..3 {
-        force[d] =
-            -rho * (pull[d] * k.g + wall[d] * g_solid) + rho * lanes_of::<M>(&k.acceleration_l[d]);
+    let zero = L::<N>::splat(0.0);
+    let rho = unpack(rho);
+    let mut accel = [[zero; 3]; 2];
+    for s in 0..2 {
+        for d in 0..3 {
+            accel[s][d] = L::<N>::splat(k.acceleration[s][d]) - grad[1 - s][d] * k.g;
+            if WALL {
+                accel[s][d] = accel[s][d] - unpack(wall[d])[0] * k.g_solid[s];
+            }
+        }
     }
     let j = {
-        let mut d = [L::<M>::splat(0.0); 9];
+        let mut d = [[zero; 2]; 9];
         for (q, v) in d.iter_mut().enumerate() {
-            *v = f.get(2 * q + 1) - f.get(2 * q + 2);
+            let (p, m) = (f.get(2 * q + 1), f.get(2 * q + 2));
+            *v = [p[0] - m[0], p[1] - m[1]];
         }
-        pair_momentum(d)
+        pair_sum(d, pair_momentum)
     };
-    // Each lane's relaxation rate and time: its component's own (Eqs. 13–14), or the
-    // node's mixture's, τ₀ + x̂ (τ₁ − τ₀) (`Relaxation::Mixture`; docs/model.md §3).
-    let (omega, tau) = if let Some((dissolved, inv_span)) = k.mixture {
-        let x1 = ratio(second(rho), rho + partner(rho));
-        let mut x = [0.0; M];
-        for l in 0..M {
+    // Each component's relaxation rate and time: its own (Eqs. 13–14), or the node's
+    // mixture's, τ₀ + x̂ (τ₁ − τ₀), for both (`Relaxation::Mixture`; docs/model.md §3).
+    let (omega, tau, keep) = if MIXTURE {
+        let (dissolved, inv_span) = k.mixture.unwrap_or((0.0, 1.0));
+        let x1 = ratio(rho[1], rho[0] + rho[1]);
+        let mut x = [0.0; N];
+        for l in 0..N {
             x[l] = ((x1.0[l] - dissolved) * inv_span).clamp(0.0, 1.0);
         }
-        let t = L::<M>::splat(k.tau[0]) + Lanes(x) * (k.tau[1] - k.tau[0]);
-        (t.recip(), t)
+        let t = L::<N>::splat(k.tau[0]) + Lanes(x) * (k.tau[1] - k.tau[0]);
+        let omega = t.recip();
+        let keep = L::<N>::splat(1.0) - omega;
+        ([omega; 2], [t; 2], [keep; 2])
     } else {
-        (lanes_of::<M>(&k.omega_l), lanes_of::<M>(&k.tau_l))
+        let both = |c: [Real; 2]| [L::<N>::splat(c[0]), L::<N>::splat(c[1])];
+        (both(k.omega), both(k.tau), both(k.keep))
     };
-    // The equilibrium velocity of each lane's component.
-    let mut u = [L::<M>::splat(0.0); 3];
-    if k.explicit {
-        let inv_total = ratio(L::<M>::splat(1.0), rho + partner(rho));
+    let keep = unpack(keep);
+    let rw = [rho[0] * omega[0], rho[1] * omega[1]];
+    // The equilibrium velocity of each component.
+    let mut u = [[zero; 3]; 2];
+    let mut force = [[zero; 3]; 2];
+    if EXPLICIT {
+        let inv_total = ratio(L::<N>::splat(1.0), rho[0] + rho[1]);
+        for s in 0..2 {
+            for d in 0..3 {
+                force[s][d] = rho[s] * accel[s][d];
+            }
+        }
         for d in 0..3 {
-            u[d] = (j[d] + partner(j[d]) + (force[d] + partner(force[d])) * 0.5) * inv_total;
+            let v = ((j[0][d] + j[1][d]) + (force[0][d] + force[1][d]) * 0.5) * inv_total;
+            u[0][d] = v;
+            u[1][d] = v;
         }
     } else {
-        // Velocity shift (Eqs. 15–16).
-        // One division each (0 where the divisor is not positive).
-        let rw = rho * omega;
-        let inv_weight = ratio(L::<M>::splat(1.0), rw + partner(rw));
-        let shift = ratio(tau, rho);
+        // Velocity shift (Eqs. 15–16); 0 where the divisor is not positive.
+        let inv_weight = ratio(L::<N>::splat(1.0), rw[0] + rw[1]);
         for d in 0..3 {
-            let jw = j[d] * omega;
-            let common = (jw + partner(jw)) * inv_weight;
-            u[d] = common + force[d] * shift;
+            let common = (j[0][d] * omega[0] + j[1][d] * omega[1]) * inv_weight;
+            for s in 0..2 {
+                u[s][d] = common + accel[s][d] * tau[s];
+            }
         }
     }
-    let base = L::<M>::splat(1.0) - (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]) * 1.5;
-    let cu = pair_dots(u);
+    let (mut base, mut cu) = ([zero; 2], [[zero; 9]; 2]);
+    for s in 0..2 {
+        let u = u[s];
+        base[s] = L::<N>::splat(1.0) - (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]) * 1.5;
+        cu[s] = pair_dots(u);
+    }
     // Guo's source (explicit forcing): rest −3 w (u·F); per pair
     // S⁺ = w (9 (c·u)(c·F) − 3 u·F), S⁻ = 3 w (c·F); scaled by 1 − ω/2.
-    let (keep, cf, uf) = if k.explicit {
-        let fs = force;
-        let uf = u[0] * fs[0] + u[1] * fs[1] + u[2] * fs[2];
-        (L::<M>::splat(1.0) - omega * 0.5, pair_dots(fs), uf)
-    } else {
-        (
-            L::<M>::splat(0.0),
-            [L::<M>::splat(0.0); 9],
-            L::<M>::splat(0.0),
-        )
-    };
-    let f0 = f.get(0);
-    let mut r0 = f0 - (f0 - rho * base * (1.0 / 3.0)) * omega;
-    if k.explicit {
-        r0 = r0 - uf * keep; // w₀ · 3 = 1
-    }
-    f.set(0, r0);
-    for q in 0..9 {
-        let w = pair_weight(q);
-        let wr = rho * w;
-        let plus = wr * (base + cu[q] * cu[q] * 4.5);
-        let minus = wr * cu[q] * 3.0;
-        let fp = f.get(2 * q + 1);
-        let fm = f.get(2 * q + 2);
-        let mut a = fp - (fp - plus - minus) * omega;
-        let mut b = fm - (fm - plus + minus) * omega;
-        if k.explicit {
-            let sp = (cu[q] * cf[q] * 9.0 - uf * 3.0) * (keep * w);
-            let sm = cf[q] * (keep * (3.0 * w));
-            a = a + sp + sm;
-            b = b + sp - sm;
+    let mut scale = [zero; 2];
+    let mut cf = [[zero; 9]; 2];
+    let mut uf = [zero; 2];
+    if EXPLICIT {
+        for s in 0..2 {
+            let (u, fs) = (u[s], force[s]);
+            uf[s] = u[0] * fs[0] + u[1] * fs[1] + u[2] * fs[2];
+            scale[s] = L::<N>::splat(1.0) - omega[s] * 0.5;
+            cf[s] = pair_dots(fs);
         }
-        f.set(2 * q + 1, a);
-        f.set(2 * q + 2, b);
     }
+    // The rest population.
+    let mut r = [zero; 2];
+    for s in 0..2 {
+        r[s] = rw[s] * base[s] * (1.0 / 3.0);
+        if EXPLICIT {
+            r[s] = r[s] - uf[s] * scale[s]; // w₀ · 3 = 1
+        }
+    }
+    let (f0, r) = (f.get(0), unpack(r));
+    f.set(0, [f0[0] * keep[0] + r[0], f0[1] * keep[1] + r[1]]);
+    // `w ρ̃` and `3 w ρ̃` of the axes (w = 1/18) and of the diagonals (w = 1/36).
+    let (mut even, mut odd) = ([[zero; 2]; 2], [[zero; 2]; 2]);
+    for s in 0..2 {
+        even[s] = [rw[s] * (1.0 / 18.0), rw[s] * (1.0 / 36.0)];
+        odd[s] = [rw[s] * (1.0 / 6.0), rw[s] * (1.0 / 12.0)];
+    }
+    // Pair q of weight class `class`, written out for each pair with constant arguments
+    // so that the pairs compile to straight-line code.
+    macro_rules! pair {
+        ($q:literal, $class:literal) => {{
+        let (q, class): (usize, usize) = ($q, $class);
+        let mut plus = [zero; 2];
+        let mut minus = [zero; 2];
+        for s in 0..2 {
+            let c = cu[s][q];
+            let mut e = (base[s] + c * c * 4.5) * even[s][class];
+            let mut o = c * odd[s][class];
+            if EXPLICIT {
+                let w = pair_weight(q);
+                e = e + (c * cf[s][q] * 9.0 - uf[s] * 3.0) * (scale[s] * w);
+                o = o + cf[s][q] * (scale[s] * (3.0 * w));
+            }
+            plus[s] = e + o;
+            minus[s] = e - o;
+        }
+        let (plus, minus) = (unpack(plus), unpack(minus));
+        let (fp, fm) = (f.get(2 * q + 1), f.get(2 * q + 2));
+        f.set(
+            2 * q + 1,
+            [fp[0] * keep[0] + plus[0], fp[1] * keep[1] + plus[1]],
+        );
+        f.set(
+            2 * q + 2,
+            [fm[0] * keep[0] + minus[0], fm[1] * keep[1] + minus[1]],
+        );
+        }};
+    }
+    pair!(0, 0);
+    pair!(1, 0);
+    pair!(2, 0);
+    pair!(3, 1);
+    pair!(4, 1);
+    pair!(5, 1);
+    pair!(6, 1);
+    pair!(7, 1);
+    pair!(8, 1);
 }
 
 /// The offsets of a row (in values, to be added to `2x`): the load of `f_a` and the
-/// store of `f*_a` in layout `swapped`; and (in nodes, to be added to x) the density of
-/// `x + e_a`.
+/// store of `f*_a` in layout `swapped`, and the densities of `x + e_a`.
 #[inline(always)]
 fn row_offsets(
     dims: [usize; 3],
@@ -406,105 +482,134 @@ fn row_offsets(
     swapped: bool,
 ) -> ([isize; Q], [isize; Q], [isize; Q]) {
     let [nx, ny, nz] = dims;
-    let row0 = (y + ny * z) * nx;
+    // The first value of a row.
+    let row_at = |y: usize, z: usize| (2 * nx * (y + ny * z)) as isize;
+    let own = row_at(y, z);
     let (mut load, mut store, mut dens) = ([0isize; Q], [0isize; Q], [0isize; Q]);
     for a in 0..Q {
-        let row_to = (wrap(y, C[a][1], ny) + ny * wrap(z, C[a][2], nz)) * nx;
-        let row_from = (wrap(y, -C[a][1], ny) + ny * wrap(z, -C[a][2], nz)) * nx;
-        dens[a] = row_to as isize + C[a][0] as isize;
+        let to = row_at(wrap(y, C[a][1], ny), wrap(z, C[a][2], nz));
+        let from = row_at(wrap(y, -C[a][1], ny), wrap(z, -C[a][2], nz));
+        let cx = 2 * C[a][0] as isize;
+        dens[a] = to + cx;
         if swapped {
-            load[a] = (OPP[a] * stride + 2 * row_from) as isize - 2 * C[a][0] as isize;
-            store[a] = (a * stride + 2 * row_to) as isize + 2 * C[a][0] as isize;
+            load[a] = (OPP[a] * stride) as isize + from - cx;
+            store[a] = (a * stride) as isize + to + cx;
         } else {
-            load[a] = (a * stride + 2 * row0) as isize;
-            store[a] = (OPP[a] * stride + 2 * row0) as isize;
+            load[a] = (a * stride) as isize + own;
+            store[a] = (OPP[a] * stride) as isize + own;
         }
     }
     (load, store, dens)
 }
 
-/// `M / 2` consecutive bulk nodes of a row, read and written in the lattice itself.
+/// `N` consecutive bulk nodes of a row, read and written in the lattice itself.
 struct RowBundle<'a> {
     f: *mut Real,
     load: &'a [isize; Q],
     store: &'a [isize; Q],
-    /// `2x`.
+    /// `2x` of the bundle's first node.
     x2: isize,
 }
 
-impl<const M: usize> Pops2<M> for RowBundle<'_> {
+/// Loads `N` nodes' values of both components at `p` (memory form).
+///
+/// # Safety
+/// `p .. p + 2N` must be readable.
+#[inline(always)]
+unsafe fn load_pair<const N: usize>(p: *const Real) -> Pair<N> {
+    // SAFETY: forwarded.
+    unsafe { [Lanes::load(p), Lanes::load(p.add(N))] }
+}
+
+impl<const N: usize> Pops2<N> for RowBundle<'_> {
     #[inline(always)]
-    fn get(&self, a: usize) -> Lanes<M> {
+    fn get(&self, a: usize) -> Pair<N> {
         // SAFETY: `bulk`'s caller checked the nodes; each offset stays in its array.
-        unsafe { Lanes::load(self.f.offset(self.load[a] + self.x2)) }
+        unsafe { load_pair(self.f.offset(self.load[a] + self.x2)) }
     }
     #[inline(always)]
-    fn set(&mut self, a: usize, v: Lanes<M>) {
+    fn set(&mut self, a: usize, v: Pair<N>) {
         // SAFETY: as for `get`; a pair's stores go to its own load locations.
-        unsafe { v.store(self.f.offset(self.store[a] + self.x2)) }
+        unsafe {
+            let p = self.f.offset(self.store[a] + self.x2);
+            v[0].store(p);
+            v[1].store(p.add(N));
+        }
     }
 }
 
-/// Up to `M / 2` nodes' populations, gathered lane by lane.
-struct Gathered<const M: usize>([Lanes<M>; Q]);
+/// Up to `N` nodes' populations, gathered (memory form).
+struct Gathered<const N: usize>([Pair<N>; Q]);
 
-impl<const M: usize> Pops2<M> for Gathered<M> {
+impl<const N: usize> Pops2<N> for Gathered<N> {
     #[inline(always)]
-    fn get(&self, a: usize) -> Lanes<M> {
+    fn get(&self, a: usize) -> Pair<N> {
         self.0[a]
     }
     #[inline(always)]
-    fn set(&mut self, a: usize, v: Lanes<M>) {
+    fn set(&mut self, a: usize, v: Pair<N>) {
         self.0[a] = v;
     }
 }
 
-/// Collides and streams the bulk nodes `x .. x + N` of a row (`M = 2N` lanes).
+/// Collides and streams the bulk nodes `x .. x + N` of a row, with the forcing and
+/// relaxation `E`, `X` ([`collide`]).
 ///
 /// # Safety
 /// The nodes must be bulk nodes of the row the offsets belong to.
 #[inline(always)]
-unsafe fn bulk<const N: usize, const M: usize>(
+unsafe fn bulk<const N: usize, const E: bool, const X: bool>(
     p: &Shared,
     k: &Consts,
     (load, store, dens): (&[isize; Q], &[isize; Q], &[isize; Q]),
     own: usize,
     x: usize,
 ) {
-    let xi = x as isize;
+    let x2 = 2 * x as isize;
     // SAFETY: bulk nodes satisfy 1 ≤ x, x + 1 < nx, so every offset stays inside its own
     // array; the locations are this bundle's alone (module documentation).
     unsafe {
-        let mut rho = [Lanes::<N>::splat(0.0); 2];
-        let mut other = [[Lanes::<N>::splat(0.0); 3]; 2];
-        for s in 0..2 {
-            rho[s] = Lanes::load(p.rho[s].add(own + x));
-            let mut d = [Lanes::<N>::splat(0.0); 9];
-            for (q, v) in d.iter_mut().enumerate() {
-                *v = Lanes::<N>::load(p.rho[s].offset(dens[2 * q + 1] + xi))
-                    - Lanes::<N>::load(p.rho[s].offset(dens[2 * q + 2] + xi));
-            }
-            other[s] = pair_gradient(d);
+        let rho = load_pair::<N>(p.rho.add(2 * (own + x)));
+        let mut d = [[Lanes::<N>::splat(0.0); 2]; 9];
+        for (q, v) in d.iter_mut().enumerate() {
+            let hi = load_pair::<N>(p.rho.offset(dens[2 * q + 1] + x2));
+            let lo = load_pair::<N>(p.rho.offset(dens[2 * q + 2] + x2));
+            *v = [hi[0] - lo[0], hi[1] - lo[1]];
         }
-        let (rho, pull) = lane_inputs::<N, M>(rho, other);
+        let grad = pair_sum(d, pair_gradient);
         let mut io = RowBundle {
             f: p.f,
             load,
             store,
-            x2: 2 * xi,
+            x2,
         };
-        collide::<M>(&mut io, rho, pull, [Lanes::<M>::splat(0.0); 3], k);
+        let none = [[Lanes::<N>::splat(0.0); 2]; 3];
+        collide::<N, E, X, false>(&mut io, rho, grad, none, k);
     }
 }
 
+/// Where component 0 of node (x, y, z)'s neighbour along `e_a` sits in an interleaved
+/// array (`2 node`), for every `a` (`a = 0`: the node itself).
+#[inline(always)]
+fn neighbours_at(dims: [usize; 3], x: usize, y: usize, z: usize) -> [usize; Q] {
+    let [nx, ny, nz] = dims;
+    let mut at = [0; Q];
+    for (a, v) in at.iter_mut().enumerate() {
+        let (xn, yn, zn) = (wrap(x, C[a][0], nx), wrap(y, C[a][1], ny), wrap(z, C[a][2], nz));
+        *v = 2 * (xn + nx * (yn + ny * zn));
+    }
+    at
+}
+
 /// Special nodes (next to a wall or on the x seam) waiting to be collided together as
-/// one bundle: each with its neighbours' indices.
-struct Specials<'a, const N: usize> {
+/// one bundle of `N` nodes (forcing and relaxation `E`, `X`): each with where its
+/// neighbours' values sit ([`neighbours_at`]).
+struct Specials<'a, const N: usize, const E: bool, const X: bool> {
     nodes: [Option<(&'a Special, [usize; Q])>; N],
     len: usize,
 }
 
-impl<'a, const N: usize> Specials<'a, N> {
+impl<'a, const N: usize, const E: bool, const X: bool> Specials<'a, N, E, X> {
     fn new() -> Self {
         Self {
             nodes: [None; N],
@@ -518,81 +623,74 @@ impl<'a, const N: usize> Specials<'a, N> {
     /// # Safety
     /// `sp` must be a special node of the sweep's plan, in that row.
     #[inline(always)]
-    unsafe fn push<const M: usize>(
-        &mut self,
-        s: &Sweep<'_>,
-        sp: &'a Special,
-        (y, z, row0): (usize, usize, usize),
-    ) {
+    unsafe fn push(&mut self, s: &Sweep<'_>, sp: &'a Special, (y, z, row0): (usize, usize, usize)) {
         let x = sp.idx as usize - row0;
-        let mut nbr = [0usize; Q];
-        for (a, v) in nbr.iter_mut().enumerate() {
-            *v = neighbour(s.plan.dims, x, y, z, a);
-        }
-        self.nodes[self.len] = Some((sp, nbr));
+        self.nodes[self.len] = Some((sp, neighbours_at(s.plan.dims, x, y, z)));
         self.len += 1;
         if self.len == N {
             // SAFETY: forwarded.
-            unsafe { self.flush::<M>(s) };
+            unsafe { self.flush(s) };
         }
     }
 
     /// Gathers, collides and scatters the waiting nodes (unused lanes repeat the first
-    /// node's values and are not stored).
+    /// node's values and are not stored). Node l's component c is value `2l + c` of
+    /// the memory form, as in the lattice.
     ///
     /// # Safety
     /// As for [`Specials::push`].
     #[inline(always)]
-    unsafe fn flush<const M: usize>(&mut self, s: &Sweep<'_>) {
+    unsafe fn flush(&mut self, s: &Sweep<'_>) {
         if self.len == 0 {
             return;
         }
         let n = s.plan.stride;
         let p = &s.p;
         let first = self.nodes[0].unwrap();
+        // The half and lane of node l's component c in the memory form.
+        let place = |l: usize, c: usize| ((2 * l + c) / N, (2 * l + c) % N);
         // SAFETY: every index lies inside the lattice; the slots are these nodes' alone.
         unsafe {
-            let mut f = Gathered([Lanes::<M>::splat(0.0); Q]);
-            let mut rho = [Lanes::<N>::splat(0.0); 2];
-            let mut d = [[Lanes::<N>::splat(0.0); 9]; 2];
-            let mut wall = [Lanes::<M>::splat(0.0); 3];
+            let zero = [Lanes::<N>::splat(0.0); 2];
+            let mut f = Gathered([zero; Q]);
+            let mut rho = zero;
+            let mut d = [zero; 9];
+            let mut wall = [zero; 3];
             for l in 0..N {
                 let (sp, nbr) = self.nodes[l].unwrap_or(first);
-                let idx = sp.idx as usize;
                 for c in 0..2 {
+                    let (h, i) = place(l, c);
                     for a in 0..Q {
                         let at = if s.swapped {
-                            slot(n, OPP[a], nbr[OPP[a]], c)
+                            OPP[a] * n + nbr[OPP[a]]
                         } else {
-                            slot(n, a, idx, c)
+                            a * n + nbr[0]
                         };
-                        f.0[a].0[2 * l + c] = *p.f.add(at);
+                        f.0[a][h].0[i] = *p.f.add(at + c);
                     }
-                    rho[c].0[l] = *p.rho[c].add(idx);
+                    let dens = |at: usize| *p.rho.add(at + c);
+                    rho[h].0[i] = dens(nbr[0]);
                     for q in 0..9 {
-                        d[c][q].0[l] =
-                            *p.rho[c].add(nbr[2 * q + 1]) - *p.rho[c].add(nbr[2 * q + 2]);
+                        d[q][h].0[i] = dens(nbr[2 * q + 1]) - dens(nbr[2 * q + 2]);
                     }
-                }
-                for k in 0..3 {
-                    wall[k].0[2 * l] = sp.wall[k];
-                    wall[k].0[2 * l + 1] = sp.wall[k];
+                    for k in 0..3 {
+                        wall[k][h].0[i] = sp.wall[k];
+                    }
                 }
             }
-            let other = [pair_gradient(d[0]), pair_gradient(d[1])];
-            let (rho, pull) = lane_inputs::<N, M>(rho, other);
-            collide::<M>(&mut f, rho, pull, wall, &s.k);
+            let grad = pair_sum(d, pair_gradient);
+            collide::<N, E, X, true>(&mut f, rho, grad, wall, &s.k);
             for l in 0..self.len {
                 let (sp, nbr) = self.nodes[l].unwrap();
-                let idx = sp.idx as usize;
-                for c in 0..2 {
-                    for a in 0..Q {
-                        let wall = sp.solid_links & (1 << a) != 0;
-                        let at = match (s.swapped, wall) {
-                            (false, false) | (true, true) => slot(n, OPP[a], idx, c),
-                            (false, true) | (true, false) => slot(n, a, nbr[a], c),
-                        };
-                        *p.f.add(at) = f.0[a].0[2 * l + c];
+                for a in 0..Q {
+                    let wall = sp.solid_links & (1 << a) != 0;
+                    let at = match (s.swapped, wall) {
+                        (false, false) | (true, true) => OPP[a] * n + nbr[0],
+                        (false, true) | (true, false) => a * n + nbr[a],
+                    };
+                    for c in 0..2 {
+                        let (h, i) = place(l, c);
+                        *p.f.add(at + c) = f.0[a][h].0[i];
                     }
                 }
             }
@@ -602,39 +700,31 @@ impl<'a, const N: usize> Specials<'a, N> {
     }
 }
 
-/// Sums the densities of plane z from layout `swapped` into `out` (`M = 2N`).
+/// Sums the densities of plane z from layout `swapped` into `out` (interleaved as the
+/// populations).
 ///
 /// # Safety
 /// No sweep may write the plane's populations meanwhile; `out` has room for the lattice.
 #[inline(always)]
-unsafe fn densities_plane<const N: usize, const M: usize>(
+unsafe fn densities_plane<const N: usize>(
     plan: &Plan,
     f: *const Real,
-    out: [*mut Real; 2],
+    out: *mut Real,
     z: usize,
     swapped: bool,
 ) {
     let [nx, ny, _] = plan.dims;
     let n = plan.stride;
-    /// Sums nodes `at .. at + K` (`L = 2K` lanes) and stores each component's density.
+    /// Sums the `L` values from `2x` on (`L / 2` nodes) and stores them at `out`.
     #[inline(always)]
-    unsafe fn sum<const K: usize, const L: usize>(
-        f: *const Real,
-        load: &[isize; Q],
-        out: [*mut Real; 2],
-        (at, x): (usize, usize),
-    ) {
+    unsafe fn sum<const L: usize>(f: *const Real, load: &[isize; Q], out: *mut Real, x2: isize) {
         // SAFETY: forwarded from the caller.
         unsafe {
-            let x2 = 2 * x as isize;
             let mut r = Lanes::<L>::load(f.offset(load[0] + x2));
             for a in 1..Q {
                 r = r + Lanes::<L>::load(f.offset(load[a] + x2));
             }
-            for l in 0..K {
-                *out[0].add(at + l) = r.0[2 * l];
-                *out[1].add(at + l) = r.0[2 * l + 1];
-            }
+            r.store(out);
         }
     }
     for y in 0..ny {
@@ -646,32 +736,32 @@ unsafe fn densities_plane<const N: usize, const M: usize>(
             for &(xs, xe) in plan.runs_of(row) {
                 let (xs, xe) = (xs as usize, xe as usize);
                 let mut x = xs;
+                // Two vectors of `N` values at a time: `N` nodes.
                 while x + N <= xe {
-                    sum::<N, M>(f, &load, out, (row0 + x, x));
+                    let x2 = 2 * x as isize;
+                    sum::<N>(f, &load, out.add(2 * (row0 + x)), x2);
+                    sum::<N>(f, &load, out.add(2 * (row0 + x) + N), x2 + N as isize);
                     x += N;
                 }
                 while x < xe {
-                    sum::<1, 2>(f, &load, out, (row0 + x, x));
+                    sum::<2>(f, &load, out.add(2 * (row0 + x)), 2 * x as isize);
                     x += 1;
                 }
             }
             for sp in plan.specials_of(row) {
-                let idx = sp.idx as usize;
-                let x = idx - row0;
-                for c in 0..2 {
-                    let at = |a: usize| {
-                        if swapped {
-                            slot(n, OPP[a], neighbour(plan.dims, x, y, z, OPP[a]), c)
-                        } else {
-                            slot(n, a, idx, c)
-                        }
-                    };
-                    let mut r = *f.add(at(0));
-                    for a in 1..Q {
-                        r += *f.add(at(a));
+                let nbr = neighbours_at(plan.dims, sp.idx as usize - row0, y, z);
+                let slot_of = |a: usize| {
+                    if swapped {
+                        OPP[a] * n + nbr[OPP[a]]
+                    } else {
+                        a * n + nbr[0]
                     }
-                    *out[c].add(idx) = r;
+                };
+                let mut r = Lanes::<2>::load(f.add(slot_of(0)));
+                for a in 1..Q {
+                    r = r + Lanes::<2>::load(f.add(slot_of(a)));
                 }
+                r.store(out.add(nbr[0]));
             }
         }
     }
@@ -683,9 +773,12 @@ unsafe fn densities_plane<const N: usize, const M: usize>(
 /// The sweep's pointers must address a lattice of the plan's size, and no other thread
 /// may touch this plane's nodes' slots meanwhile.
 #[inline(always)]
-unsafe fn plane<const N: usize, const M: usize>(s: &Sweep<'_>, z: usize) {
+unsafe fn plane<const N: usize, const E: bool, const X: bool>(
+    s: &Sweep<'_>,
+    z: usize,
+) {
     let [nx, ny, _] = s.plan.dims;
-    let mut specials = Specials::<N>::new();
+    let mut specials = Specials::<N, E, X>::new();
     for y in 0..ny {
         let row = y + ny * z;
         let own = row * nx;
@@ -697,21 +790,21 @@ unsafe fn plane<const N: usize, const M: usize>(s: &Sweep<'_>, z: usize) {
                 let (xs, xe) = (xs as usize, xe as usize);
                 let mut x = xs;
                 while x + N <= xe {
-                    bulk::<N, M>(&s.p, &s.k, offsets, own, x);
+                    bulk::<N, E, X>(&s.p, &s.k, offsets, own, x);
                     x += N;
                 }
                 while x < xe {
-                    bulk::<1, 2>(&s.p, &s.k, offsets, own, x);
+                    bulk::<1, E, X>(&s.p, &s.k, offsets, own, x);
                     x += 1;
                 }
             }
             for sp in s.plan.specials_of(row) {
-                specials.push::<M>(s, sp, (y, z, own));
+                specials.push(s, sp, (y, z, own));
             }
         }
     }
     // SAFETY: as above.
-    unsafe { specials.flush::<M>(s) };
+    unsafe { specials.flush(s) };
 }
 
 /// Sweeps planes `z0 .. z1` and sums the next densities of `z0 + 1 ..= z1 − 2` behind.
@@ -719,15 +812,34 @@ unsafe fn plane<const N: usize, const M: usize>(s: &Sweep<'_>, z: usize) {
 /// # Safety
 /// As for [`plane`], for the slab; other threads may sweep other slabs.
 #[inline(always)]
-unsafe fn slab<const N: usize, const M: usize>(s: &Sweep<'_>, z0: usize, z1: usize) {
+unsafe fn slab<const N: usize>(s: &Sweep<'_>, z0: usize, z1: usize) {
+    match (s.k.explicit, s.k.mixture.is_some()) {
+        // SAFETY: forwarded.
+        (false, false) => unsafe { slab_with::<N, false, false>(s, z0, z1) },
+        (false, true) => unsafe { slab_with::<N, false, true>(s, z0, z1) },
+        (true, false) => unsafe { slab_with::<N, true, false>(s, z0, z1) },
+        (true, true) => unsafe { slab_with::<N, true, true>(s, z0, z1) },
+    }
+}
+
+/// [`slab`] for the forcing and relaxation `E`, `X` ([`collide`]).
+///
+/// # Safety
+/// As for [`slab`].
+#[inline(always)]
+unsafe fn slab_with<const N: usize, const E: bool, const X: bool>(
+    s: &Sweep<'_>,
+    z0: usize,
+    z1: usize,
+) {
     let f = s.p.f as *const Real;
     for z in z0..z1 {
         // SAFETY: forwarded; plane z − 1's next populations were all written by planes
         // z − 2 ..= z of this slab.
         unsafe {
-            plane::<N, M>(s, z);
+            plane::<N, E, X>(s, z);
             if z >= z0 + 2 {
-                densities_plane::<N, M>(s.plan, f, s.p.next, z - 1, !s.swapped);
+                densities_plane::<N>(s.plan, f, s.p.next, z - 1, !s.swapped);
             }
         }
     }
@@ -745,7 +857,7 @@ pub(super) unsafe fn slab_for(isa: Isa, s: &Sweep<'_>, z0: usize, z1: usize) {
             Isa::Avx512 => slab_avx512(s, z0, z1),
             #[cfg(target_arch = "x86_64")]
             Isa::Avx2 => slab_avx2(s, z0, z1),
-            _ => slab::<2, 4>(s, z0, z1),
+            _ => slab::<2>(s, z0, z1),
         }
     }
 }
@@ -758,7 +870,7 @@ pub(super) unsafe fn densities_for(
     isa: Isa,
     plan: &Plan,
     f: *const Real,
-    out: [*mut Real; 2],
+    out: *mut Real,
     z: usize,
     swapped: bool,
 ) {
@@ -769,7 +881,7 @@ pub(super) unsafe fn densities_for(
             Isa::Avx512 => densities_avx512(plan, f, out, z, swapped),
             #[cfg(target_arch = "x86_64")]
             Isa::Avx2 => densities_avx2(plan, f, out, z, swapped),
-            _ => densities_plane::<2, 4>(plan, f, out, z, swapped),
+            _ => densities_plane::<2>(plan, f, out, z, swapped),
         }
     }
 }
@@ -778,14 +890,14 @@ pub(super) unsafe fn densities_for(
 #[target_feature(enable = "avx2,fma")]
 unsafe fn slab_avx2(s: &Sweep<'_>, z0: usize, z1: usize) {
     // SAFETY: forwarded.
-    unsafe { slab::<4, 8>(s, z0, z1) }
+    unsafe { slab::<4>(s, z0, z1) }
 }
 
 #[cfg(all(target_arch = "x86_64", feature = "avx512"))]
 #[target_feature(enable = "avx512f,avx2,fma")]
 unsafe fn slab_avx512(s: &Sweep<'_>, z0: usize, z1: usize) {
     // SAFETY: forwarded.
-    unsafe { slab::<8, 16>(s, z0, z1) }
+    unsafe { slab::<8>(s, z0, z1) }
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -793,12 +905,12 @@ unsafe fn slab_avx512(s: &Sweep<'_>, z0: usize, z1: usize) {
 unsafe fn densities_avx2(
     plan: &Plan,
     f: *const Real,
-    out: [*mut Real; 2],
+    out: *mut Real,
     z: usize,
     swapped: bool,
 ) {
     // SAFETY: forwarded.
-    unsafe { densities_plane::<4, 8>(plan, f, out, z, swapped) }
+    unsafe { densities_plane::<4>(plan, f, out, z, swapped) }
 }
 
 #[cfg(all(target_arch = "x86_64", feature = "avx512"))]
@@ -806,10 +918,10 @@ unsafe fn densities_avx2(
 unsafe fn densities_avx512(
     plan: &Plan,
     f: *const Real,
-    out: [*mut Real; 2],
+    out: *mut Real,
     z: usize,
     swapped: bool,
 ) {
     // SAFETY: forwarded.
-    unsafe { densities_plane::<8, 16>(plan, f, out, z, swapped) }
+    unsafe { densities_plane::<8>(plan, f, out, z, swapped) }
 }

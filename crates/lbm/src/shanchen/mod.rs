@@ -119,10 +119,11 @@ pub struct TwoComponent {
     /// Whether the layout is the swapped one (after an odd number of sweeps since the
     /// last (re)initialisation).
     swapped: bool,
-    /// Densities of the current state (0 on solid nodes).
-    rho: [Vec<Real>; 2],
+    /// Densities of the current state (0 on solid nodes), interleaved as the populations
+    /// (`rho[2 node + σ]`).
+    rho: Vec<Real>,
     /// The next step's densities, written behind the sweep.
-    next_rho: [Vec<Real>; 2],
+    next_rho: Vec<Real>,
     params: TwoComponentParams,
     steps: u64,
     isa: Isa,
@@ -188,8 +189,8 @@ impl TwoComponent {
             plan: kernel::Plan::new(dims, &solid, f.stride()),
             f,
             swapped: false,
-            rho: [vec![0.0; n], vec![0.0; n]],
-            next_rho: [vec![0.0; n], vec![0.0; n]],
+            rho: vec![0.0; 2 * n],
+            next_rho: vec![0.0; 2 * n],
             solid,
             params,
             steps: 0,
@@ -351,22 +352,31 @@ impl TwoComponent {
         Ok(())
     }
 
-    /// Density of each component at every node (0 on solid nodes), as of the last step.
-    pub fn density(&self, component: usize) -> &[Real] {
-        &self.rho[component]
+    /// The density of both components at node `i` (0 on solid nodes), as of the last
+    /// step.
+    #[inline]
+    pub fn density_at(&self, i: usize) -> [Real; 2] {
+        [self.rho[2 * i], self.rho[2 * i + 1]]
+    }
+
+    /// The density of `component` at every node (0 on solid nodes), as of the last step:
+    /// a copy (the lattice keeps both components' densities interleaved).
+    pub fn density(&self, component: usize) -> Vec<Real> {
+        (0..self.solid.len()).map(|i| self.density_at(i)[component]).collect()
     }
 
     /// Total mass of each component (the densities summed in node order, so that the
     /// sum does not depend on the thread count).
     pub fn mass(&self) -> [Real; 2] {
-        [0, 1].map(|s| self.rho[s].iter().sum())
+        let n = self.solid.len();
+        [0, 1].map(|s| (0..n).map(|i| self.density_at(i)[s]).sum())
     }
 
     /// Sums the densities of the current state into `rho`.
     fn densities(&mut self) {
         let (plan, isa, swapped) = (&self.plan, self.isa, self.swapped);
         let f = Ptr(self.f.as_slice().as_ptr() as *mut Real);
-        let out = [Ptr(self.rho[0].as_mut_ptr()), Ptr(self.rho[1].as_mut_ptr())];
+        let out = Ptr(self.rho.as_mut_ptr());
         let nz = self.dims[2];
         let run = || {
             (0..nz).into_par_iter().for_each(|z| {
@@ -377,7 +387,7 @@ impl TwoComponent {
                         isa,
                         plan,
                         f.0 as *const Real,
-                        out.map(|p| p.0),
+                        out.0,
                         z,
                         swapped,
                     )
@@ -393,9 +403,8 @@ impl TwoComponent {
         let (mut other, mut wall) = ([[0.0; 3]; 2], [0.0; 3]);
         for q in 1..Q {
             let j = Self::neighbour(self.dims, i, C[q]);
-            let (a, b, s) = (
-                self.rho[0][j],
-                self.rho[1][j],
+            let ([a, b], s) = (
+                self.density_at(j),
                 if self.solid[j] { 1.0 } else { 0.0 },
             );
             for d in 0..3 {
@@ -408,7 +417,7 @@ impl TwoComponent {
         let p = &self.params;
         let mut out = [[0.0; 3]; 2];
         for s in 0..2 {
-            let r = self.rho[s][i];
+            let r = self.density_at(i)[s];
             let o = other[1 - s];
             for d in 0..3 {
                 out[s][d] = -r * (p.g * o[d] + p.g_solid[s] * wall[d]) + r * p.acceleration[s][d];
@@ -424,7 +433,8 @@ impl TwoComponent {
             return (0.0, [0.0; 3]);
         }
         let f = self.forces(i);
-        let rho = self.rho[0][i] + self.rho[1][i];
+        let [a, b] = self.density_at(i);
+        let rho = a + b;
         let mut u = [0.0; 3];
         for s in 0..2 {
             let j = self.momentum(s, i);
@@ -449,7 +459,7 @@ impl TwoComponent {
 
     /// The pressure at node `i`: `c_s² (ρ₀ + ρ₁) + c_s² G ρ₀ ρ₁`.
     pub fn pressure(&self, i: usize) -> Real {
-        let (a, b) = (self.rho[0][i], self.rho[1][i]);
+        let [a, b] = self.density_at(i);
         CS2 * (a + b) + CS2 * self.params.g * a * b
     }
 
@@ -472,8 +482,8 @@ impl TwoComponent {
             k: kernel::Consts::new(&self.params),
             p: kernel::Shared {
                 f,
-                rho: [self.rho[0].as_ptr(), self.rho[1].as_ptr()],
-                next: [self.next_rho[0].as_mut_ptr(), self.next_rho[1].as_mut_ptr()],
+                rho: self.rho.as_ptr(),
+                next: self.next_rho.as_mut_ptr(),
             },
             swapped,
         };
