@@ -210,8 +210,8 @@ pub(super) fn slot(stride: usize, a: usize, node: usize, s: usize) -> usize {
 type Pair<const N: usize> = [Lanes<N>; 2];
 
 /// The memory form of `N` nodes' values into the component form, and back (the same
-/// map): lane `2i` of `lo` is lane `2i` of `x`, lane `2i + 1` that of `y`, and so on
-/// (`unpacklo`/`unpackhi` of each 128-bit lane). The component form's nodes come in the
+/// map): lanes `2i` and `2i + 1` of `lo` are lane `2i` of `x` and of `y`, those of `hi`
+/// lane `2i + 1` of `x` and of `y` (`unpacklo`/`unpackhi` of each 128-bit lane). The component form's nodes come in the
 /// order `0, N/2, 1, N/2 + 1, …`, the same for every vector of a bundle, so the per-node
 /// arithmetic between them is unaffected.
 ///
