@@ -733,7 +733,8 @@ fn coexistence_with(
     for _ in 0..steps {
         sim.step();
     }
-    { let [a, b] = sim.density_at(32); (a, b) }
+    let [a, b] = sim.density_at(32);
+    (a, b)
 }
 
 /// σ of drops of radii 10, 14, 18 (Δp = σ/R through the origin) at `tau`, `g`, from

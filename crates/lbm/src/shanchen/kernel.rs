@@ -43,7 +43,6 @@ use crate::streaming::{Isa, RunCutter, neighbour, wrap};
 
 use super::{Forcing, Relaxation, TwoComponentParams};
 
-
 /// A fluid node that is not in a bulk run: next to a solid node or on the periodic
 /// seam of x.
 #[derive(Clone, Debug)]
@@ -124,7 +123,6 @@ impl Plan {
     }
 }
 
-/// The constants of the collision.
 /// The constants of the collision.
 #[derive(Clone, Copy)]
 pub(super) struct Consts {
@@ -245,6 +243,13 @@ fn unpack<const N: usize>([x, y]: Pair<N>) -> Pair<N> {
     [Lanes(lo), Lanes(hi)]
 }
 
+/// `(1 − ω) f + e` of a bundle's populations `f` (memory form, as `keep` = `1 − ω` and
+/// `e`).
+#[inline(always)]
+fn relax<const N: usize>(f: Pair<N>, keep: Pair<N>, e: Pair<N>) -> Pair<N> {
+    [f[0] * keep[0] + e[0], f[1] * keep[1] + e[1]]
+}
+
 /// Where a collision reads and writes the populations of a bundle, in memory form
 /// ([`Pair`]): `get(a)` is `f_a`, `set(a, v)` stores `f*_a`. The collision reads both
 /// members of an opposite pair before it writes either.
@@ -334,11 +339,13 @@ fn collide<const N: usize, const EXPLICIT: bool, const MIXTURE: bool, const WALL
     let zero = L::<N>::splat(0.0);
     let rho = unpack(rho);
     let mut accel = [[zero; 3]; 2];
-    for s in 0..2 {
-        for d in 0..3 {
+    for d in 0..3 {
+        // Both components' halves of the wall's sum are the same.
+        let wall = if WALL { unpack(wall[d])[0] } else { zero };
+        for s in 0..2 {
             accel[s][d] = L::<N>::splat(k.acceleration[s][d]) - grad[1 - s][d] * k.g;
             if WALL {
-                accel[s][d] = accel[s][d] - unpack(wall[d])[0] * k.g_solid[s];
+                accel[s][d] = accel[s][d] - wall * k.g_solid[s];
             }
         }
     }
@@ -421,54 +428,47 @@ fn collide<const N: usize, const EXPLICIT: bool, const MIXTURE: bool, const WALL
             r[s] = r[s] - uf[s] * scale[s]; // w₀ · 3 = 1
         }
     }
-    let (f0, r) = (f.get(0), unpack(r));
-    f.set(0, [f0[0] * keep[0] + r[0], f0[1] * keep[1] + r[1]]);
+    f.set(0, relax(f.get(0), keep, unpack(r)));
     // `w ρ̃` and `3 w ρ̃` of the axes (w = 1/18) and of the diagonals (w = 1/36).
     let (mut even, mut odd) = ([[zero; 2]; 2], [[zero; 2]; 2]);
     for s in 0..2 {
         even[s] = [rw[s] * (1.0 / 18.0), rw[s] * (1.0 / 36.0)];
         odd[s] = [rw[s] * (1.0 / 6.0), rw[s] * (1.0 / 12.0)];
     }
-    // Pair q of weight class `class`, written out for each pair with constant arguments
-    // so that the pairs compile to straight-line code.
+    // Pair q, written out for each pair (a loop was left rolled, its weight class and
+    // constants read at run time) so that the pairs compile to straight-line code.
     macro_rules! pair {
-        ($q:literal, $class:literal) => {{
-        let (q, class): (usize, usize) = ($q, $class);
-        let mut plus = [zero; 2];
-        let mut minus = [zero; 2];
-        for s in 0..2 {
-            let c = cu[s][q];
-            let mut e = (base[s] + c * c * 4.5) * even[s][class];
-            let mut o = c * odd[s][class];
-            if EXPLICIT {
-                let w = pair_weight(q);
-                e = e + (c * cf[s][q] * 9.0 - uf[s] * 3.0) * (scale[s] * w);
-                o = o + cf[s][q] * (scale[s] * (3.0 * w));
+        ($q:literal) => {{
+            let q: usize = $q;
+            let class = usize::from(q >= 3);
+            let mut plus = [zero; 2];
+            let mut minus = [zero; 2];
+            for s in 0..2 {
+                let c = cu[s][q];
+                let mut e = (base[s] + c * c * 4.5) * even[s][class];
+                let mut o = c * odd[s][class];
+                if EXPLICIT {
+                    let w = pair_weight(q);
+                    e = e + (c * cf[s][q] * 9.0 - uf[s] * 3.0) * (scale[s] * w);
+                    o = o + cf[s][q] * (scale[s] * (3.0 * w));
+                }
+                plus[s] = e + o;
+                minus[s] = e - o;
             }
-            plus[s] = e + o;
-            minus[s] = e - o;
-        }
-        let (plus, minus) = (unpack(plus), unpack(minus));
-        let (fp, fm) = (f.get(2 * q + 1), f.get(2 * q + 2));
-        f.set(
-            2 * q + 1,
-            [fp[0] * keep[0] + plus[0], fp[1] * keep[1] + plus[1]],
-        );
-        f.set(
-            2 * q + 2,
-            [fm[0] * keep[0] + minus[0], fm[1] * keep[1] + minus[1]],
-        );
+            let (fp, fm) = (f.get(2 * q + 1), f.get(2 * q + 2));
+            f.set(2 * q + 1, relax(fp, keep, unpack(plus)));
+            f.set(2 * q + 2, relax(fm, keep, unpack(minus)));
         }};
     }
-    pair!(0, 0);
-    pair!(1, 0);
-    pair!(2, 0);
-    pair!(3, 1);
-    pair!(4, 1);
-    pair!(5, 1);
-    pair!(6, 1);
-    pair!(7, 1);
-    pair!(8, 1);
+    pair!(0);
+    pair!(1);
+    pair!(2);
+    pair!(3);
+    pair!(4);
+    pair!(5);
+    pair!(6);
+    pair!(7);
+    pair!(8);
 }
 
 /// The offsets of a row (in values, to be added to `2x`): the load of `f_a` and the
@@ -592,13 +592,23 @@ unsafe fn bulk<const N: usize, const E: bool, const X: bool>(
 /// array (`2 node`), for every `a` (`a = 0`: the node itself).
 #[inline(always)]
 fn neighbours_at(dims: [usize; 3], x: usize, y: usize, z: usize) -> [usize; Q] {
-    let [nx, ny, nz] = dims;
     let mut at = [0; Q];
     for (a, v) in at.iter_mut().enumerate() {
-        let (xn, yn, zn) = (wrap(x, C[a][0], nx), wrap(y, C[a][1], ny), wrap(z, C[a][2], nz));
-        *v = 2 * (xn + nx * (yn + ny * zn));
+        *v = 2 * neighbour(dims, x, y, z, a);
     }
     at
+}
+
+/// Where a node with neighbours `nbr` ([`neighbours_at`]) reads its `f_a` (component
+/// 0; component 1 is the next value) in a field of `stride` values a direction, in layout
+/// `swapped` (module documentation).
+#[inline(always)]
+fn source(stride: usize, nbr: &[usize; Q], a: usize, swapped: bool) -> usize {
+    if swapped {
+        OPP[a] * stride + nbr[OPP[a]]
+    } else {
+        a * stride + nbr[0]
+    }
 }
 
 /// Special nodes (next to a wall or on the x seam) waiting to be collided together as
@@ -661,12 +671,7 @@ impl<'a, const N: usize, const E: bool, const X: bool> Specials<'a, N, E, X> {
                 for c in 0..2 {
                     let (h, i) = place(l, c);
                     for a in 0..Q {
-                        let at = if s.swapped {
-                            OPP[a] * n + nbr[OPP[a]]
-                        } else {
-                            a * n + nbr[0]
-                        };
-                        f.0[a][h].0[i] = *p.f.add(at + c);
+                        f.0[a][h].0[i] = *p.f.add(source(n, &nbr, a, s.swapped) + c);
                     }
                     let dens = |at: usize| *p.rho.add(at + c);
                     rho[h].0[i] = dens(nbr[0]);
@@ -750,16 +755,9 @@ unsafe fn densities_plane<const N: usize>(
             }
             for sp in plan.specials_of(row) {
                 let nbr = neighbours_at(plan.dims, sp.idx as usize - row0, y, z);
-                let slot_of = |a: usize| {
-                    if swapped {
-                        OPP[a] * n + nbr[OPP[a]]
-                    } else {
-                        a * n + nbr[0]
-                    }
-                };
-                let mut r = Lanes::<2>::load(f.add(slot_of(0)));
+                let mut r = Lanes::<2>::load(f.add(source(n, &nbr, 0, swapped)));
                 for a in 1..Q {
-                    r = r + Lanes::<2>::load(f.add(slot_of(a)));
+                    r = r + Lanes::<2>::load(f.add(source(n, &nbr, a, swapped)));
                 }
                 r.store(out.add(nbr[0]));
             }
@@ -773,10 +771,7 @@ unsafe fn densities_plane<const N: usize>(
 /// The sweep's pointers must address a lattice of the plan's size, and no other thread
 /// may touch this plane's nodes' slots meanwhile.
 #[inline(always)]
-unsafe fn plane<const N: usize, const E: bool, const X: bool>(
-    s: &Sweep<'_>,
-    z: usize,
-) {
+unsafe fn plane<const N: usize, const E: bool, const X: bool>(s: &Sweep<'_>, z: usize) {
     let [nx, ny, _] = s.plan.dims;
     let mut specials = Specials::<N, E, X>::new();
     for y in 0..ny {
@@ -902,26 +897,14 @@ unsafe fn slab_avx512(s: &Sweep<'_>, z0: usize, z1: usize) {
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn densities_avx2(
-    plan: &Plan,
-    f: *const Real,
-    out: *mut Real,
-    z: usize,
-    swapped: bool,
-) {
+unsafe fn densities_avx2(plan: &Plan, f: *const Real, out: *mut Real, z: usize, swapped: bool) {
     // SAFETY: forwarded.
     unsafe { densities_plane::<4>(plan, f, out, z, swapped) }
 }
 
 #[cfg(all(target_arch = "x86_64", feature = "avx512"))]
 #[target_feature(enable = "avx512f,avx2,fma")]
-unsafe fn densities_avx512(
-    plan: &Plan,
-    f: *const Real,
-    out: *mut Real,
-    z: usize,
-    swapped: bool,
-) {
+unsafe fn densities_avx512(plan: &Plan, f: *const Real, out: *mut Real, z: usize, swapped: bool) {
     // SAFETY: forwarded.
     unsafe { densities_plane::<8>(plan, f, out, z, swapped) }
 }

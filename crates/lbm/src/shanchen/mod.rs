@@ -9,8 +9,8 @@
 //! structure of arrays (both components interleaved in each direction's array) and
 //! streamed in place by the AA pattern, as the single-phase engine's; bulk nodes in
 //! vector bundles of the instruction set found at run time; the next step's densities
-//! summed behind the sweep while its planes are in cache. No reduction crosses nodes, so the result does not depend on the thread
-//! count.
+//! summed behind the sweep while its planes are in cache. No reduction crosses nodes,
+//! so the result does not depend on the thread count.
 
 use std::sync::Arc;
 
@@ -362,7 +362,9 @@ impl TwoComponent {
     /// The density of `component` at every node (0 on solid nodes), as of the last step:
     /// a copy (the lattice keeps both components' densities interleaved).
     pub fn density(&self, component: usize) -> Vec<Real> {
-        (0..self.solid.len()).map(|i| self.density_at(i)[component]).collect()
+        (0..self.solid.len())
+            .map(|i| self.density_at(i)[component])
+            .collect()
     }
 
     /// Total mass of each component (the densities summed in node order, so that the
@@ -382,16 +384,7 @@ impl TwoComponent {
             (0..nz).into_par_iter().for_each(|z| {
                 let (f, out) = (f, out);
                 // SAFETY: planes write disjoint densities and only read populations.
-                unsafe {
-                    kernel::densities_for(
-                        isa,
-                        plan,
-                        f.0 as *const Real,
-                        out.0,
-                        z,
-                        swapped,
-                    )
-                };
+                unsafe { kernel::densities_for(isa, plan, f.0 as *const Real, out.0, z, swapped) };
             });
         };
         install_on(self.pool.as_ref(), run);
@@ -403,10 +396,7 @@ impl TwoComponent {
         let (mut other, mut wall) = ([[0.0; 3]; 2], [0.0; 3]);
         for q in 1..Q {
             let j = Self::neighbour(self.dims, i, C[q]);
-            let ([a, b], s) = (
-                self.density_at(j),
-                if self.solid[j] { 1.0 } else { 0.0 },
-            );
+            let ([a, b], s) = (self.density_at(j), if self.solid[j] { 1.0 } else { 0.0 });
             for d in 0..3 {
                 let e = WC[q][d];
                 other[0][d] += e * a;
