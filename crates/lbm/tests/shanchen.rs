@@ -622,6 +622,43 @@ fn one_and_two_threads_agree_bit_for_bit() {
     }
 }
 
+/// The densities the sweep sums for the next step, a row tile at a time behind it, are
+/// the sums of the populations in place once it is over, bit for bit, at every fluid
+/// node: a lattice of three row tiles (the kernel's tiles hold 2 048 nodes a plane:
+/// 32 rows of 64), walls and scattered solids, slabs of 3 and 4 planes on two threads
+/// (their seam planes summed after the sweep), after odd and even steps.
+#[test]
+fn the_densities_kept_are_the_populations_sums() {
+    let dims = [64, 80, 7];
+    let n = dims[0] * dims[1] * dims[2];
+    let solid: Vec<bool> = (0..n)
+        .map(|i| (i / dims[0]) % dims[1] == 0 || (i * 7919) % 37 == 0)
+        .collect();
+    for threads in [1, 2] {
+        let mut sim = TwoComponent::new(
+            dims,
+            solid.clone(),
+            params([1.0, 1.3], [-0.2, 0.2], 1e-5),
+            |i| profile(((i % 64) as f64 - 32.0).abs() - 12.0),
+        )
+        .with_pool(pool(threads));
+        for step in 1..=6 {
+            sim.step();
+            for i in (0..n).filter(|&i| !solid[i]) {
+                let kept = sim.density_at(i);
+                for (s, &kept) in kept.iter().enumerate() {
+                    let sum =
+                        (1..19).fold(sim.population(s, 0, i), |r, q| r + sim.population(s, q, i));
+                    assert!(
+                        kept.to_bits() == sum.to_bits(),
+                        "{threads} threads, step {step}, node {i}, component {s}: kept {kept}, populations' sum {sum}"
+                    );
+                }
+            }
+        }
+    }
+}
+
 /// A state exported after an odd number of steps (the AA pattern's swapped layout) and
 /// imported into a fresh lattice continues bit for bit as the original.
 #[test]

@@ -23,11 +23,15 @@
 //!
 //! **Densities.** The force at x needs the densities of its 18 neighbours, so they
 //! cannot be summed in the node's own collision. They are summed for the next step
-//! *behind* the sweep instead: once planes `z − 1 ..= z + 1` have collided, every
-//! population of plane z for the next step is in place, and plane z's densities are
-//! summed while those planes are still in cache. Each thread sweeps a slab of planes;
-//! the densities of its first and last planes, which need the neighbouring slabs, are
-//! summed after all slabs have swept. The densities are double-buffered: the sweep
+//! *behind* the sweep instead: once rows `y − 1 ..= y + 1` of planes `z − 1 ..= z + 1`
+//! have collided, every population of node (·, y, z) for the next step is in place.
+//! Each thread sweeps a slab of planes in tiles of rows ([`TILE_NODES`]): a tile's rows
+//! through every plane of the slab, summing the densities of the rows it completed in
+//! the plane behind, while they are still in cache (summed a whole plane behind, they
+//! had left it: a plane of both components is 5 MB at 128², two threads sweep two).
+//! Row 0 waits for the last tile; the densities of a slab's first and last planes,
+//! which need the neighbouring slabs, are summed after all slabs have swept. Each
+//! node's density is the same sum in the same order whenever it is formed. The densities are double-buffered: the sweep
 //! reads the current ones while the next ones are written.
 //!
 //! **Collision.** The forcing and relaxation are fixed per sweep and compiled into it
@@ -35,6 +39,8 @@
 //! bundle runs it (bundles are fixed by the geometry, no fused multiply-add is used,
 //! and the sums over both components are formed once per node), so the result does not
 //! depend on the thread count.
+
+use std::ops::Range;
 
 use crate::Real;
 use crate::lanes::Lanes;
@@ -705,8 +711,8 @@ impl<'a, const N: usize, const E: bool, const X: bool> Specials<'a, N, E, X> {
     }
 }
 
-/// Sums the densities of plane z from layout `swapped` into `out` (interleaved as the
-/// populations).
+/// Sums the densities of rows `rows` of plane z from layout `swapped` into `out`
+/// (interleaved as the populations).
 ///
 /// # Safety
 /// No sweep may write the plane's populations meanwhile; `out` has room for the lattice.
@@ -716,6 +722,7 @@ unsafe fn densities_plane<const N: usize>(
     f: *const Real,
     out: *mut Real,
     z: usize,
+    rows: Range<usize>,
     swapped: bool,
 ) {
     let [nx, ny, _] = plan.dims;
@@ -732,7 +739,7 @@ unsafe fn densities_plane<const N: usize>(
             r.store(out);
         }
     }
-    for y in 0..ny {
+    for y in rows {
         let row = y + ny * z;
         let row0 = row * nx;
         let (load, _, _) = row_offsets(plan.dims, n, y, z, swapped);
@@ -765,16 +772,20 @@ unsafe fn densities_plane<const N: usize>(
     }
 }
 
-/// Collides and streams every fluid node of plane z.
+/// Collides and streams every fluid node of rows `rows` of plane z.
 ///
 /// # Safety
 /// The sweep's pointers must address a lattice of the plan's size, and no other thread
 /// may touch this plane's nodes' slots meanwhile.
 #[inline(always)]
-unsafe fn plane<const N: usize, const E: bool, const X: bool>(s: &Sweep<'_>, z: usize) {
+unsafe fn plane<const N: usize, const E: bool, const X: bool>(
+    s: &Sweep<'_>,
+    z: usize,
+    rows: Range<usize>,
+) {
     let [nx, ny, _] = s.plan.dims;
     let mut specials = Specials::<N, E, X>::new();
-    for y in 0..ny {
+    for y in rows {
         let row = y + ny * z;
         let own = row * nx;
         let (load, store, dens) = row_offsets(s.plan.dims, s.plan.stride, y, z, s.swapped);
@@ -802,7 +813,17 @@ unsafe fn plane<const N: usize, const E: bool, const X: bool>(s: &Sweep<'_>, z: 
     unsafe { specials.flush(s) };
 }
 
-/// Sweeps planes `z0 .. z1` and sums the next densities of `z0 + 1 ..= z1 − 2` behind.
+/// Nodes a tile of rows holds in each plane (`⌈TILE_NODES / nx⌉` rows): small enough
+/// that the planes a tile sweeps between a row's collision and its density sum
+/// (~3 × 16 rows × 128 nodes × 38 values, 1.9 MB) stay in the cache beside the other
+/// thread's, large enough that the rows beside a tile's edges, which the next tile
+/// reads again from memory, are few. At 128³ on the 2-core reference machine, against a whole plane a tile
+/// (docs/performance.md, 2026-12-23): 8 rows 3.84×, 16 rows 3.48×, 32 rows 3.61× the
+/// single-phase step, a plane 3.89×.
+const TILE_NODES: usize = 2048;
+
+/// Sweeps planes `z0 .. z1` in tiles of rows and sums the next densities of
+/// `z0 + 1 ..= z1 − 2` behind.
 ///
 /// # Safety
 /// As for [`plane`], for the slab; other threads may sweep other slabs.
@@ -828,15 +849,30 @@ unsafe fn slab_with<const N: usize, const E: bool, const X: bool>(
     z1: usize,
 ) {
     let f = s.p.f as *const Real;
-    for z in z0..z1 {
-        // SAFETY: forwarded; plane z − 1's next populations were all written by planes
-        // z − 2 ..= z of this slab.
-        unsafe {
-            plane::<N, E, X>(s, z);
-            if z >= z0 + 2 {
-                densities_plane::<N>(s.plan, f, s.p.next, z - 1, !s.swapped);
+    let ny = s.plan.dims[1];
+    let tile = TILE_NODES.div_ceil(s.plan.dims[0]);
+    let mut y0 = 0;
+    while y0 < ny {
+        let y1 = (y0 + tile).min(ny);
+        // The rows whose populations are all written once this tile has swept a plane:
+        // those with both neighbouring rows in this tile or in the tiles before it
+        // (row 0 waits for row ny − 1, the last tile's).
+        let done = if y0 == 0 { 1 } else { y0 - 1 }..if y1 == ny { ny } else { y1 - 1 };
+        for z in z0..z1 {
+            // SAFETY: forwarded; the rows `done` of plane z − 1 had their next
+            // populations all written by rows `done` ± 1 of planes z − 2 ..= z.
+            unsafe {
+                plane::<N, E, X>(s, z, y0..y1);
+                if z >= z0 + 2 {
+                    densities_plane::<N>(s.plan, f, s.p.next, z - 1, done.clone(), !s.swapped);
+                }
             }
         }
+        y0 = y1;
+    }
+    for z in z0 + 1..z1.saturating_sub(1) {
+        // SAFETY: the slab is swept.
+        unsafe { densities_plane::<N>(s.plan, f, s.p.next, z, 0..1, !s.swapped) };
     }
 }
 
@@ -876,7 +912,7 @@ pub(super) unsafe fn densities_for(
             Isa::Avx512 => densities_avx512(plan, f, out, z, swapped),
             #[cfg(target_arch = "x86_64")]
             Isa::Avx2 => densities_avx2(plan, f, out, z, swapped),
-            _ => densities_plane::<2>(plan, f, out, z, swapped),
+            _ => densities_plane::<2>(plan, f, out, z, 0..plan.dims[1], swapped),
         }
     }
 }
@@ -899,12 +935,12 @@ unsafe fn slab_avx512(s: &Sweep<'_>, z0: usize, z1: usize) {
 #[target_feature(enable = "avx2,fma")]
 unsafe fn densities_avx2(plan: &Plan, f: *const Real, out: *mut Real, z: usize, swapped: bool) {
     // SAFETY: forwarded.
-    unsafe { densities_plane::<4>(plan, f, out, z, swapped) }
+    unsafe { densities_plane::<4>(plan, f, out, z, 0..plan.dims[1], swapped) }
 }
 
 #[cfg(all(target_arch = "x86_64", feature = "avx512"))]
 #[target_feature(enable = "avx512f,avx2,fma")]
 unsafe fn densities_avx512(plan: &Plan, f: *const Real, out: *mut Real, z: usize, swapped: bool) {
     // SAFETY: forwarded.
-    unsafe { densities_plane::<8>(plan, f, out, z, swapped) }
+    unsafe { densities_plane::<8>(plan, f, out, z, 0..plan.dims[1], swapped) }
 }
