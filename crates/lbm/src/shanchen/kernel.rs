@@ -40,7 +40,7 @@
 //! and the sums over both components are formed once per node), so the result does not
 //! depend on the thread count.
 
-use std::ops::Range;
+use std::ops::{Add, Mul, Range, Sub};
 
 use crate::Real;
 use crate::lanes::Lanes;
@@ -278,40 +278,124 @@ fn pair_dots<const N: usize>(v: [Lanes<N>; 3]) -> [Lanes<N>; 9] {
     [x, y, z, x + y, x - y, x + z, x - z, y + z, y - z]
 }
 
+/// The arithmetic of [`pair_sum`]'s sums, written once for [`Lanes`] and for the AVX2
+/// registers ([`Avx`]) that the sums of bundles of 4 run in.
+trait Vector: Copy + Add<Output = Self> + Sub<Output = Self> + Mul<Real, Output = Self> {}
+
+impl<const N: usize> Vector for Lanes<N> {}
+
+/// One AVX2 register of four `f64`. LLVM's vectoriser split the sums over `Lanes<4>`
+/// into 128-bit and scalar pieces, around the unpacking that follows them (half the
+/// sweep's time sat there, 2026-12-23); written on the registers they stay whole.
+#[cfg(target_arch = "x86_64")]
+#[derive(Clone, Copy)]
+struct Avx(std::arch::x86_64::__m256d);
+
+#[cfg(target_arch = "x86_64")]
+impl Vector for Avx {}
+
+/// `Avx` arithmetic; only ever inlined into code compiled for AVX2 ([`unpack`]).
+#[cfg(target_arch = "x86_64")]
+macro_rules! avx_binop {
+    ($tr:ident, $f:ident, $intrinsic:ident) => {
+        impl $tr for Avx {
+            type Output = Self;
+            #[inline(always)]
+            fn $f(self, rhs: Self) -> Self {
+                // SAFETY: `Avx` values exist only in the AVX2 sweep ([`pair_sum`]).
+                Self(unsafe { std::arch::x86_64::$intrinsic(self.0, rhs.0) })
+            }
+        }
+    };
+}
+#[cfg(target_arch = "x86_64")]
+avx_binop!(Add, add, _mm256_add_pd);
+#[cfg(target_arch = "x86_64")]
+avx_binop!(Sub, sub, _mm256_sub_pd);
+
+#[cfg(target_arch = "x86_64")]
+impl Mul<Real> for Avx {
+    type Output = Self;
+    #[inline(always)]
+    fn mul(self, rhs: Real) -> Self {
+        use std::arch::x86_64::{_mm256_mul_pd, _mm256_set1_pd};
+        // SAFETY: as for the other operations.
+        Self(unsafe { _mm256_mul_pd(self.0, _mm256_set1_pd(rhs)) })
+    }
+}
+
+/// One of the two vector sums over the nine pairs' differences.
+trait PairSum {
+    fn sum<V: Vector>(d: [V; 9]) -> [V; 3];
+}
+
 /// `Σ_a w_a v(x + e_a) e_a` from the differences `D_k = v(x + e_k⁺) − v(x + e_k⁻)` of
 /// the nine pairs.
-#[inline(always)]
-fn pair_gradient<const N: usize>(d: [Lanes<N>; 9]) -> [Lanes<N>; 3] {
-    let (axis, diag) = (1.0 / 18.0, 1.0 / 36.0);
-    [
-        d[0] * axis + ((d[3] + d[4]) + (d[5] + d[6])) * diag,
-        d[1] * axis + ((d[3] - d[4]) + (d[7] + d[8])) * diag,
-        d[2] * axis + ((d[5] - d[6]) + (d[7] - d[8])) * diag,
-    ]
+struct Gradient;
+
+impl PairSum for Gradient {
+    #[inline(always)]
+    fn sum<V: Vector>(d: [V; 9]) -> [V; 3] {
+        let (axis, diag) = (1.0 / 18.0, 1.0 / 36.0);
+        [
+            d[0] * axis + ((d[3] + d[4]) + (d[5] + d[6])) * diag,
+            d[1] * axis + ((d[3] - d[4]) + (d[7] + d[8])) * diag,
+            d[2] * axis + ((d[5] - d[6]) + (d[7] - d[8])) * diag,
+        ]
+    }
 }
 
 /// `Σ_a f_a c_a` from the pair differences `d_k = f_k⁺ − f_k⁻`.
-#[inline(always)]
-fn pair_momentum<const N: usize>(d: [Lanes<N>; 9]) -> [Lanes<N>; 3] {
-    [
-        (d[0] + d[3]) + (d[4] + d[5]) + d[6],
-        (d[1] + d[3]) - d[4] + (d[7] + d[8]),
-        (d[2] + d[5]) - d[6] + (d[7] - d[8]),
-    ]
+struct Momentum;
+
+impl PairSum for Momentum {
+    #[inline(always)]
+    fn sum<V: Vector>(d: [V; 9]) -> [V; 3] {
+        [
+            (d[0] + d[3]) + (d[4] + d[5]) + d[6],
+            (d[1] + d[3]) - d[4] + (d[7] + d[8]),
+            (d[2] + d[5]) - d[6] + (d[7] - d[8]),
+        ]
+    }
 }
 
-/// A vector sum `Σ w_a v(x + e_a) e_a` (or `Σ f_a c_a`) of both components, in
-/// component form, from its nine pair differences in memory form.
+/// A vector sum `S` (`Σ w_a v(x + e_a) e_a` or `Σ f_a c_a`) of both components, in
+/// component form, from the values of each pair's members `[v(e_k⁺), v(e_k⁻)]` in
+/// memory form. Bundles of 4 form it in AVX2 registers, the same operations in the same
+/// order.
 #[inline(always)]
-fn pair_sum<const N: usize>(
-    d: [Pair<N>; 9],
-    sum: impl Fn([Lanes<N>; 9]) -> [Lanes<N>; 3],
-) -> [[Lanes<N>; 3]; 2] {
+fn pair_sum<const N: usize, S: PairSum>(pm: [[Pair<N>; 2]; 9]) -> [[Lanes<N>; 3]; 2] {
+    #[cfg(target_arch = "x86_64")]
+    if N == 4 {
+        use std::arch::x86_64::{_mm256_setzero_pd, _mm256_unpackhi_pd, _mm256_unpacklo_pd};
+        // SAFETY: `Lanes<4>` and `__m256d` are four `f64`s alike; N = 4 runs only in
+        // code compiled for AVX2 on a processor that has it ([`unpack`]).
+        unsafe {
+            let mut half = [[Avx(_mm256_setzero_pd()); 9]; 2];
+            for q in 0..9 {
+                for h in 0..2 {
+                    let plus = Avx(std::mem::transmute_copy(&pm[q][0][h]));
+                    let minus = Avx(std::mem::transmute_copy(&pm[q][1][h]));
+                    half[h][q] = plus - minus;
+                }
+            }
+            let halves = [S::sum(half[0]), S::sum(half[1])];
+            let mut out = [[Lanes::<N>::splat(0.0); 3]; 2];
+            for k in 0..3 {
+                let (x, y) = (halves[0][k].0, halves[1][k].0);
+                out[0][k] = std::mem::transmute_copy(&_mm256_unpacklo_pd(x, y));
+                out[1][k] = std::mem::transmute_copy(&_mm256_unpackhi_pd(x, y));
+            }
+            return out;
+        }
+    }
     let mut half = [[Lanes::<N>::splat(0.0); 9]; 2];
     for q in 0..9 {
-        (half[0][q], half[1][q]) = (d[q][0], d[q][1]);
+        for h in 0..2 {
+            half[h][q] = pm[q][0][h] - pm[q][1][h];
+        }
     }
-    let halves = [sum(half[0]), sum(half[1])];
+    let halves = [S::sum(half[0]), S::sum(half[1])];
     let mut out = [[Lanes::<N>::splat(0.0); 3]; 2];
     for k in 0..3 {
         [out[0][k], out[1][k]] = unpack([halves[0][k], halves[1][k]]);
@@ -356,12 +440,11 @@ fn collide<const N: usize, const EXPLICIT: bool, const MIXTURE: bool, const WALL
         }
     }
     let j = {
-        let mut d = [[zero; 2]; 9];
-        for (q, v) in d.iter_mut().enumerate() {
-            let (p, m) = (f.get(2 * q + 1), f.get(2 * q + 2));
-            *v = [p[0] - m[0], p[1] - m[1]];
+        let mut pm = [[[zero; 2]; 2]; 9];
+        for (q, v) in pm.iter_mut().enumerate() {
+            *v = [f.get(2 * q + 1), f.get(2 * q + 2)];
         }
-        pair_sum(d, pair_momentum)
+        pair_sum::<N, Momentum>(pm)
     };
     // Each component's relaxation rate and time: its own (Eqs. 13–14), or the node's
     // mixture's, τ₀ + x̂ (τ₁ − τ₀), for both (`Relaxation::Mixture`; docs/model.md §3).
@@ -576,13 +659,14 @@ unsafe fn bulk<const N: usize, const E: bool, const X: bool>(
     // array; the locations are this bundle's alone (module documentation).
     unsafe {
         let rho = load_pair::<N>(p.rho.add(2 * (own + x)));
-        let mut d = [[Lanes::<N>::splat(0.0); 2]; 9];
-        for (q, v) in d.iter_mut().enumerate() {
-            let hi = load_pair::<N>(p.rho.offset(dens[2 * q + 1] + x2));
-            let lo = load_pair::<N>(p.rho.offset(dens[2 * q + 2] + x2));
-            *v = [hi[0] - lo[0], hi[1] - lo[1]];
+        let mut pm = [[[Lanes::<N>::splat(0.0); 2]; 2]; 9];
+        for (q, v) in pm.iter_mut().enumerate() {
+            *v = [
+                load_pair::<N>(p.rho.offset(dens[2 * q + 1] + x2)),
+                load_pair::<N>(p.rho.offset(dens[2 * q + 2] + x2)),
+            ];
         }
-        let grad = pair_sum(d, pair_gradient);
+        let grad = pair_sum::<N, Gradient>(pm);
         let mut io = RowBundle {
             f: p.f,
             load,
@@ -670,7 +754,7 @@ impl<'a, const N: usize, const E: bool, const X: bool> Specials<'a, N, E, X> {
             let zero = [Lanes::<N>::splat(0.0); 2];
             let mut f = Gathered([zero; Q]);
             let mut rho = zero;
-            let mut d = [zero; 9];
+            let mut pm = [[zero; 2]; 9];
             let mut wall = [zero; 3];
             for l in 0..N {
                 let (sp, nbr) = self.nodes[l].unwrap_or(first);
@@ -682,14 +766,15 @@ impl<'a, const N: usize, const E: bool, const X: bool> Specials<'a, N, E, X> {
                     let dens = |at: usize| *p.rho.add(at + c);
                     rho[h].0[i] = dens(nbr[0]);
                     for q in 0..9 {
-                        d[q][h].0[i] = dens(nbr[2 * q + 1]) - dens(nbr[2 * q + 2]);
+                        pm[q][0][h].0[i] = dens(nbr[2 * q + 1]);
+                        pm[q][1][h].0[i] = dens(nbr[2 * q + 2]);
                     }
                     for k in 0..3 {
                         wall[k][h].0[i] = sp.wall[k];
                     }
                 }
             }
-            let grad = pair_sum(d, pair_gradient);
+            let grad = pair_sum::<N, Gradient>(pm);
             collide::<N, E, X, true>(&mut f, rho, grad, wall, &s.k);
             for l in 0..self.len {
                 let (sp, nbr) = self.nodes[l].unwrap();
