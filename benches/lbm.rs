@@ -30,7 +30,7 @@ use lbm::{Collision, Geometry, Params, Solver};
 /// components' 19 populations read and written in place (AA pattern, no write-allocate
 /// traffic), the node's two current densities read and its two next ones written. The
 /// neighbours' densities and the re-read of the populations by the density sum behind
-/// the sweep come from cache (a few planes back), and are not counted.
+/// the sweep come from cache (a tile of rows behind it), and are not counted.
 const TWO_BYTES_PER_NODE: f64 = (2.0 * 2.0 * 19.0 + 4.0) * 8.0;
 
 /// Two-component MLUPS and the single-phase BGK MLUPS on the same lattice, sampled
