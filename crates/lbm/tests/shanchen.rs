@@ -570,15 +570,22 @@ fn full_size_contact_angles_and_layered_flow() {
     }
 }
 
+/// Solid nodes of a lattice of `dims`: the wall y = 0 and about one node in `every`
+/// scattered (runs of fluid of every length between them).
+fn wall_and_scattered(dims: [usize; 3], every: usize) -> Vec<bool> {
+    let n = dims[0] * dims[1] * dims[2];
+    (0..n)
+        .map(|i| (i / dims[0]) % dims[1] == 0 || (i * 7919) % every == 0)
+        .collect()
+}
+
 /// One and two threads give the same state, bit for bit (no reduction crosses nodes),
 /// and walls with adhesion conserve each component's mass.
 #[test]
 fn one_and_two_threads_agree_bit_for_bit() {
     let dims = [24, 20, 6];
     let n = dims[0] * dims[1] * dims[2];
-    let solid: Vec<bool> = (0..n)
-        .map(|i| (i / dims[0]) % dims[1] == 0 || (i * 7919) % 23 == 0)
-        .collect();
+    let solid = wall_and_scattered(dims, 23);
     let run = |threads: usize, relaxation: Relaxation| {
         let mut sim = TwoComponent::new(
             dims,
@@ -631,9 +638,7 @@ fn one_and_two_threads_agree_bit_for_bit() {
 fn the_densities_kept_are_the_populations_sums() {
     let dims = [64, 80, 7];
     let n = dims[0] * dims[1] * dims[2];
-    let solid: Vec<bool> = (0..n)
-        .map(|i| (i / dims[0]) % dims[1] == 0 || (i * 7919) % 37 == 0)
-        .collect();
+    let solid = wall_and_scattered(dims, 37);
     for threads in [1, 2] {
         let mut sim = TwoComponent::new(
             dims,
@@ -694,10 +699,7 @@ fn an_exported_state_continues_bit_for_bit() {
 fn every_instruction_set_gives_the_same_state() {
     use lbm::Isa;
     let dims = [29, 12, 5];
-    let n = dims[0] * dims[1] * dims[2];
-    let solid: Vec<bool> = (0..n)
-        .map(|i| (i / dims[0]) % dims[1] == 0 || (i * 7919) % 31 == 0)
-        .collect();
+    let solid = wall_and_scattered(dims, 31);
     for (forcing, relaxation) in [
         (Forcing::VelocityShift, Relaxation::Component),
         (Forcing::Explicit, Relaxation::Component),
