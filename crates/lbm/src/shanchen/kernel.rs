@@ -901,10 +901,10 @@ unsafe fn plane<const N: usize, const E: bool, const X: bool>(
 /// Nodes a tile of rows holds in each plane (`⌈TILE_NODES / nx⌉` rows): small enough
 /// that the planes a tile sweeps between a row's collision and its density sum
 /// (~3 × 16 rows × 128 nodes × 38 values, 1.9 MB) stay in the cache beside the other
-/// thread's, large enough that the rows beside a tile's edges, which the next tile
-/// reads again from memory, are few. At 128³ on the 2-core reference machine, against a whole plane a tile
-/// (docs/performance.md, 2026-12-23): 8 rows 3.84×, 16 rows 3.48×, 32 rows 3.61× the
-/// single-phase step, a plane 3.89×.
+/// thread's, large enough that the streams the prefetcher follows (a tile's rows are
+/// contiguous in each direction's array) stay long. At 128³ on the 2-core reference
+/// machine, in one run (docs/performance.md, 2026-12-23): a whole plane 3.32× the
+/// single-phase step, 512 nodes 3.47×, 1 024 3.18×, 2 048 3.02×, 4 096 2.97×.
 const TILE_NODES: usize = 2048;
 
 /// Sweeps planes `z0 .. z1` in tiles of rows and sums the next densities of
