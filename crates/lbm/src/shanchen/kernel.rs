@@ -31,8 +31,9 @@
 //! had left it: a plane of both components is 5 MB at 128², two threads sweep two).
 //! Row 0 waits for the last tile; the densities of a slab's first and last planes,
 //! which need the neighbouring slabs, are summed after all slabs have swept. Each
-//! node's density is the same sum in the same order whenever it is formed. The densities are double-buffered: the sweep
-//! reads the current ones while the next ones are written.
+//! node's density is the same sum in the same order whenever it is formed. The
+//! densities are double-buffered: the sweep reads the current ones while the next ones
+//! are written.
 //!
 //! **Collision.** The forcing and relaxation are fixed per sweep and compiled into it
 //! (no branch in the bulk). Every node's arithmetic is the same whichever thread or
@@ -215,9 +216,9 @@ type Pair<const N: usize> = [Lanes<N>; 2];
 
 /// The memory form of `N` nodes' values into the component form, and back (the same
 /// map): lanes `2i` and `2i + 1` of `lo` are lane `2i` of `x` and of `y`, those of `hi`
-/// lane `2i + 1` of `x` and of `y` (`unpacklo`/`unpackhi` of each 128-bit lane). The component form's nodes come in the
-/// order `0, N/2, 1, N/2 + 1, …`, the same for every vector of a bundle, so the per-node
-/// arithmetic between them is unaffected.
+/// lane `2i + 1` of `x` and of `y` (`unpacklo`/`unpackhi` of each 128-bit lane). The
+/// component form's nodes come in the order `0, N/2, 1, N/2 + 1, …`, the same for every
+/// vector of a bundle, so the per-node arithmetic between them is unaffected.
 ///
 /// `N = 4` is instantiated only by the AVX2 sweep (`slab_avx2`, `densities_avx2`), and
 /// takes the two instructions themselves: written lane by lane, the compiler's
@@ -367,7 +368,7 @@ impl PairSum for Momentum {
 fn pair_sum<const N: usize, S: PairSum>(pm: [[Pair<N>; 2]; 9]) -> [[Lanes<N>; 3]; 2] {
     #[cfg(target_arch = "x86_64")]
     if N == 4 {
-        use std::arch::x86_64::{_mm256_setzero_pd, _mm256_unpackhi_pd, _mm256_unpacklo_pd};
+        use std::arch::x86_64::_mm256_setzero_pd;
         // SAFETY: `Lanes<4>` and `__m256d` are four `f64`s alike; N = 4 runs only in
         // code compiled for AVX2 on a processor that has it ([`unpack`]).
         unsafe {
@@ -383,8 +384,8 @@ fn pair_sum<const N: usize, S: PairSum>(pm: [[Pair<N>; 2]; 9]) -> [[Lanes<N>; 3]
             let mut out = [[Lanes::<N>::splat(0.0); 3]; 2];
             for k in 0..3 {
                 let (x, y) = (halves[0][k].0, halves[1][k].0);
-                out[0][k] = std::mem::transmute_copy(&_mm256_unpacklo_pd(x, y));
-                out[1][k] = std::mem::transmute_copy(&_mm256_unpackhi_pd(x, y));
+                [out[0][k], out[1][k]] =
+                    unpack([std::mem::transmute_copy(&x), std::mem::transmute_copy(&y)]);
             }
             return out;
         }
