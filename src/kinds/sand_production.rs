@@ -392,12 +392,18 @@ pub struct UpstreamSection {
 pub struct SandLattice {
     /// Lattice spacing Δx (m).
     pub dx: f64,
-    /// τ; `tau_min` when absent: the shortest lattice step the collision tolerates, so
-    /// the lowest Mach numbers (Δt = (τ − ½) Δx² / (3ν)).
+    /// τ; when absent, the τ at which the fastest expected motion — the flow's
+    /// estimated peak pore velocity or `grain_speed` — is lattice Mach `max_mach / 3`,
+    /// and not below `tau_min` (Δt = (τ − ½) Δx² / (3ν)).
     pub tau: Option<f64>,
     /// Smallest τ accepted; 0.505.
     #[serde(default = "d_tau_min")]
     pub tau_min: f64,
+    /// The fastest grain speed the lattice step is chosen for (m/s); 0.2, above the
+    /// 0.16 m/s grains reach on the small example as the sample settles against the open
+    /// hole (docs/sand_production.md, "The lattice step").
+    #[serde(default = "d_grain_speed")]
+    pub grain_speed: f64,
     /// `"trt"` (default) or `"bgk"`.
     #[serde(default)]
     pub collision: CollisionName,
@@ -412,6 +418,9 @@ pub struct SandLattice {
 }
 fn d_tau_min() -> f64 {
     0.505
+}
+fn d_grain_speed() -> f64 {
+    0.2
 }
 fn d_magic() -> f64 {
     3.0 / 16.0
@@ -1079,8 +1088,22 @@ impl SandProductionCase {
         if self.outlet.fluid == FluidOutlet::Hole {
             peak = peak.max(2.0 * self.injection.rate / hole_area);
         }
+        if !(l.grain_speed > 0.0 && l.grain_speed.is_finite()) {
+            return Err(ctx.invalid(
+                "lattice.grain_speed",
+                l.grain_speed.to_string(),
+                "must be a positive speed (m/s)".into(),
+            ));
+        }
         let nu = self.fluid.nu();
-        let tau = l.tau.unwrap_or(l.tau_min);
+        let flow_limit = l.max_mach / 3.0;
+        // Mach = u / c with the lattice's sound speed c = √3 ν / ((τ − ½) Δx): the τ at
+        // which the fastest expected motion is at `flow_limit`, floored.
+        let tau = l.tau.unwrap_or_else(|| {
+            let fastest = peak.max(l.grain_speed);
+            l.tau_min
+                .max(0.5 + 3f64.sqrt() * nu * flow_limit / (fastest * l.dx))
+        });
         if !(tau > 0.5) || tau < l.tau_min {
             return Err(ctx.invalid(
                 "lattice.tau",
@@ -1093,8 +1116,7 @@ impl SandProductionCase {
         }
         let units = Units::from_viscosity(l.dx, tau, nu, self.fluid.density);
         let mach = units.velocity_to_lattice(peak) * 3f64.sqrt();
-        let flow_limit = l.max_mach / 3.0;
-        if mach > flow_limit {
+        if mach > flow_limit * (1.0 + 1e-12) {
             // Mach ∝ u Δt / Δx = u (τ − ½) Δx / (3ν): a finer Δx or a lower Q.
             let ratio = mach / flow_limit;
             return Err(ctx.invalid(

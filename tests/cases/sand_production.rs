@@ -258,6 +258,46 @@ fn bad_sand_cases_are_refused_naming_the_key_and_the_fix() {
     );
 }
 
+/// The lattice step `lbdem check` picks: the τ at which the fastest expected motion (the
+/// flow's estimated peak, or `lattice.grain_speed`) is lattice Mach `max_mach / 3`,
+/// `Mach = u (τ − ½) Δx / (√3 ν)`, not below `lattice.tau_min`.
+#[test]
+fn the_lattice_step_puts_the_fastest_grain_at_a_third_of_the_mach_limit() {
+    let row = |case: &Case, name: &str| -> f64 {
+        let d = case.derived();
+        let e = d.entries.iter().find(|e| e.name == name).unwrap();
+        e.si.as_ref().map_or_else(|| e.lattice.unwrap(), |s| s.0)
+    };
+    let nu = 1.14e-3 / 1140.0;
+    // The paper's size (Δx = 0.1 mm): above the floor; a 0.2 m/s grain at Mach 0.1.
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let path = root.join("examples/paper/sand_production.toml");
+    let paper = std::fs::read_to_string(&path).unwrap();
+    let case = Case::parse(&paper, Some(&path)).unwrap();
+    let tau = row(&case, "relaxation time τ");
+    let expected = 0.5 + 3f64.sqrt() * nu * 0.1 / (0.2 * 1e-4);
+    assert!((tau - expected).abs() < 1e-12, "{tau} against {expected}");
+    let (dt, dx) = (row(&case, "time step Δt"), 1e-4);
+    let mach = 0.2 * dt / dx * 3f64.sqrt();
+    assert!((mach - 0.1).abs() < 1e-9, "{mach}");
+    // Twice the grain speed there halves τ − ½ and hits the floor; so does the tiny
+    // case's coarser lattice at the default speed.
+    let fast = paper.replace("dx = 1e-4", "dx = 1e-4\ngrain_speed = 0.4");
+    let case = Case::parse(&fast, Some(&path)).unwrap();
+    assert_eq!(row(&case, "relaxation time τ"), 0.505);
+    let tiny = Case::parse(TINY, None).unwrap();
+    assert_eq!(row(&tiny, "relaxation time τ"), 0.505);
+    // A speed that is not one is refused.
+    let e = error_of(&with(
+        "",
+        &[("dx = 2.5e-4", "dx = 2.5e-4\ngrain_speed = 0.0")],
+    ));
+    assert!(
+        e.contains("lattice.grain_speed") && e.contains("positive"),
+        "{e}"
+    );
+}
+
 /// Runs the tiny case with the grains held and `weighting` for 0.5 s; returns the
 /// summary, the mean outflow and inflow over the second half (kg/s) and the output
 /// folder.

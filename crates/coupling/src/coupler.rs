@@ -111,6 +111,17 @@ impl Coupler {
             .fold((0, 0), |(a, b), p| (a + p.rows_sampled, b + p.rows_kept))
     }
 
+    /// In the rows [`Coupler::remapped_rows`] sampled anew, how many runs of
+    /// overlapping pieces (most often one sphere's cells on the row) it sampled anew,
+    /// and how many it kept (copied from the covering before: their spheres did not
+    /// move).
+    pub fn remapped_runs(&self) -> (usize, usize) {
+        self.planes
+            .iter()
+            .filter(|p| p.remap)
+            .fold((0, 0), |(a, b), p| (a + p.runs_sampled, b + p.runs_kept))
+    }
+
     /// The number of planes (z) of the lattice.
     pub fn plane_count(&self) -> usize {
         self.planes.len()
@@ -518,7 +529,8 @@ mod tests {
     #[test]
     fn a_kept_covering_is_the_covering_made_anew_bit_for_bit() {
         // One coupler kept over the steps (planes whose particles did not move only
-        // refresh their velocities, rows whose particles did not move are copied)
+        // refresh their velocities, rows whose particles did not move are copied, and
+        // in the other rows the runs of pieces whose particles did not move)
         // against a new coupler at every step: the same
         // cells, weights, velocities, fractions and forces to the last bit — with some
         // spheres still and some moving, every velocity changing, a sphere removed
@@ -536,7 +548,7 @@ mod tests {
             let mut kept_solver = swirling_solver([1e-5, 0.0, 0.0]);
             let mut fresh_solver = swirling_solver([1e-5, 0.0, 0.0]);
             let (mut fa, mut ta, mut fb, mut tb) = (vec![], vec![], vec![], vec![]);
-            let (mut refreshed, mut kept_rows) = (0, 0);
+            let (mut refreshed, mut kept_rows, mut kept_runs) = (0, 0, 0);
             for step in 0..8 {
                 let mut fresh = Coupler::new([n; 3], units, 0.8, params);
                 kept.step(&mut kept_solver, &p, p.len(), &mut fa, &mut ta);
@@ -551,6 +563,7 @@ mod tests {
                 assert_eq!(fresh.remapped_planes(), fresh.plane_count());
                 refreshed += kept.plane_count() - kept.remapped_planes();
                 kept_rows += kept.remapped_rows().1;
+                kept_runs += kept.remapped_runs().1;
                 // Sphere 0 moves a little (less than the grid: on the grid it may stay
                 // on its rounded centre), sphere 3 a lot, the others stay; all spin
                 // and move at new velocities.
@@ -569,10 +582,12 @@ mod tests {
             }
             // The kept coupler did keep coverings: the test compares something.
             assert!(
-                refreshed >= 8 && kept_rows >= 8,
-                "grid {grid}: {refreshed} planes refreshed, {kept_rows} rows kept"
+                refreshed >= 8 && kept_rows >= 8 && kept_runs >= 8,
+                "grid {grid}: {refreshed} planes refreshed, {kept_rows} rows and {kept_runs} runs kept"
             );
-            eprintln!("grid {grid}: {refreshed} planes refreshed, {kept_rows} rows kept");
+            eprintln!(
+                "grid {grid}: {refreshed} planes refreshed, {kept_rows} rows and {kept_runs} runs kept"
+            );
             for idx in 0..n * n * n {
                 assert_eq!(kept_solver.populations(idx), fresh_solver.populations(idx));
             }

@@ -84,9 +84,13 @@ pub(crate) struct Plane {
     /// The covering before this map, for the rows it keeps: its pieces and their
     /// ends by row, cells, shares, and the nodes and weights it gave the lattice.
     pub(crate) prev: Covering,
-    /// Rows with cells sampled anew and rows kept by the last map (when it remapped).
+    /// Rows with cells sampled anew and rows kept by the last map (when it remapped),
+    /// and, in the rows sampled anew, the runs of overlapping pieces sampled anew and
+    /// the runs kept.
     pub(crate) rows_sampled: usize,
     pub(crate) rows_kept: usize,
+    pub(crate) runs_sampled: usize,
+    pub(crate) runs_kept: usize,
 }
 
 /// A plane's covering as the map before left it.
@@ -214,6 +218,7 @@ impl Plane {
         self.pieces.clear();
         self.row_cells.clear();
         (self.rows_sampled, self.rows_kept) = (0, 0);
+        (self.runs_sampled, self.runs_kept) = (0, 0);
         for (slot, (&(_, k), s)) in self.bin.iter().zip(&self.slots).enumerate() {
             let c = s.c;
             // A cell can be covered only if its centre lies within the sampler's reach.
@@ -317,7 +322,7 @@ impl Plane {
                 self.keep_row(y, start, out, cx.point);
                 self.rows_kept += 1;
             } else {
-                self.sample_row(start..end, kz, out, cx, full);
+                self.sample_row(y, start..end, kz, out, cx, full, keep);
                 self.rows_sampled += 1;
             }
         }
@@ -347,14 +352,38 @@ impl Plane {
                 })
     }
 
+    /// The first of the previous covering's pieces of row `y`.
+    fn prev_row_start(&self, y: usize) -> usize {
+        if y == 0 {
+            0
+        } else {
+            self.prev.row_end[y - 1] as usize
+        }
+    }
+
     /// Row `y`'s cells copied from the previous covering (nodes, weights, fractions
     /// and shares; its pieces, now from `start`, are the same in the same order), with
     /// their surface velocities anew.
     fn keep_row(&mut self, y: usize, start: usize, out: &mut PlaneCells, point: SurfacePoint) {
+        let old_start = self.prev_row_start(y);
+        let cells = self.prev.row_cells[y] as usize..self.prev.row_cells[y + 1] as usize;
+        self.keep_cells(cells, old_start, start, out, point);
+    }
+
+    /// The previous covering's cells `cells`, whose owners are its pieces from
+    /// `old_start` on, copied as in [`Plane::keep_row`], the owners renumbered to the
+    /// same pieces from `start` on.
+    fn keep_cells(
+        &mut self,
+        cells: std::ops::Range<usize>,
+        old_start: usize,
+        start: usize,
+        out: &mut PlaneCells,
+        point: SurfacePoint,
+    ) {
         let prev = &self.prev;
-        let old_start = if y == 0 { 0 } else { prev.row_end[y - 1] } as u32;
-        let renumber = |q: u32| q - old_start + start as u32;
-        let (a, b) = (prev.row_cells[y] as usize, prev.row_cells[y + 1] as usize);
+        let renumber = |q: u32| q - old_start as u32 + start as u32;
+        let (a, b) = (cells.start, cells.end);
         let first = self.cover.len();
         for &(gamma, owner) in &prev.cover[a..b] {
             if owner & SHARED == 0 {
@@ -396,27 +425,92 @@ impl Plane {
         }
     }
 
-    /// The cells of row pieces `row` sampled anew: a run of pieces whose intervals
-    /// overlap is merged; a piece alone is written at once.
+    /// The end of the run of overlapping pieces that starts at piece `g` of `pieces`
+    /// (sorted by row, then by `lo`), and the run's last node.
+    fn run_end(pieces: &[Piece], g: usize, end: usize) -> (usize, u32) {
+        let (row, mut hi) = (pieces[g].row, pieces[g].hi);
+        let mut h = g + 1;
+        while h < end && pieces[h].row == row && pieces[h].lo <= hi {
+            hi = hi.max(pieces[h].hi);
+            h += 1;
+        }
+        (h, hi)
+    }
+
+    /// Where the previous covering of row `y` had the run of pieces `g..h` (same
+    /// particles, none of them moved, in the same order, and no other piece): its
+    /// first piece and its cells. `cursor` walks the previous row's runs in step with
+    /// the new row's (both in x order).
+    fn kept_run(
+        &self,
+        y: usize,
+        (g, h): (usize, usize),
+        base: u32,
+        cursor: &mut usize,
+    ) -> Option<(usize, std::ops::Range<usize>)> {
+        let prev = &self.prev;
+        let end = prev.row_end[y] as usize;
+        let lo = self.pieces[g].lo;
+        // The previous runs before this one's first node are passed for good.
+        while *cursor < end && prev.pieces[*cursor].lo < lo {
+            *cursor = Self::run_end(&prev.pieces, *cursor, end).0;
+        }
+        if *cursor >= end || prev.pieces[*cursor].lo != lo {
+            return None;
+        }
+        let og = *cursor;
+        let (oh, hi) = Self::run_end(&prev.pieces, og, end);
+        let same = oh - og == h - g
+            && self.pieces[g..h]
+                .iter()
+                .zip(&prev.pieces[og..oh])
+                .all(|(q, o)| {
+                    !self.slot_moved[q.slot as usize]
+                        && self.bin[q.slot as usize].0 == self.last_bin[o.slot as usize].0
+                });
+        if !same {
+            return None;
+        }
+        // The run's cells: those of the row's nodes (`base + x`) within its interval
+        // (a row's cells are in node order, and runs do not overlap).
+        let cells = prev.row_cells[y] as usize..prev.row_cells[y + 1] as usize;
+        let nodes = &prev.nodes[cells.clone()];
+        let (first, last) = (base + lo, base + hi);
+        let a = nodes.partition_point(|&n| n < first);
+        let b = nodes.partition_point(|&n| n <= last);
+        Some((og, cells.start + a..cells.start + b))
+    }
+
+    /// The cells of row `y`'s pieces `row` sampled anew: a run of pieces whose
+    /// intervals overlap is merged; a piece alone is written at once. With `keep` (the
+    /// plane has a covering before), a run the previous covering had — the same
+    /// particles, none of them moved — is copied from it instead.
+    #[allow(clippy::too_many_arguments)]
     fn sample_row(
         &mut self,
+        y: usize,
         row: std::ops::Range<usize>,
         kz: usize,
         out: &mut PlaneCells,
         cx: &MapContext,
         full: f64,
+        keep: bool,
     ) {
         let dims = cx.dims;
+        let mut cursor = if keep { self.prev_row_start(y) } else { 0 };
         let mut g = row.start;
         while g < row.end {
             // The run g..h of pieces on one row whose intervals overlap.
-            let (row, mut hi) = (self.pieces[g].row, self.pieces[g].hi);
-            let mut h = g + 1;
-            while h < self.pieces.len() && self.pieces[h].row == row && self.pieces[h].lo <= hi {
-                hi = hi.max(self.pieces[h].hi);
-                h += 1;
-            }
+            let (h, _) = Self::run_end(&self.pieces, g, row.end);
+            let row = self.pieces[g].row;
             let base = (dims[0] as u32) * (row + dims[1] as u32 * kz as u32);
+            if keep && let Some((og, cells)) = self.kept_run(y, (g, h), base, &mut cursor) {
+                self.keep_cells(cells, og, g, out, cx.point);
+                self.runs_kept += 1;
+                g = h;
+                continue;
+            }
+            self.runs_sampled += 1;
             if h == g + 1 {
                 let q = self.pieces[g];
                 let s = &self.slots[q.slot as usize];
