@@ -63,6 +63,7 @@ fn main() {
         (vec![], vec![], vec![], vec![], vec![], vec![]);
     let (mut full_map, mut remapped, mut maps) = (vec![], 0usize, 0usize);
     let (mut rows_sampled, mut rows_kept) = (0usize, 0usize);
+    let (mut runs_sampled, mut runs_kept) = (0usize, 0usize);
     let (mut f, mut t) = (Vec::new(), Vec::new());
     for _ in 0..reps {
         let a = Instant::now();
@@ -81,6 +82,9 @@ fn main() {
             let (sampled, kept) = sys.coupler.remapped_rows();
             rows_sampled += sampled;
             rows_kept += kept;
+            let (sampled, kept) = sys.coupler.remapped_runs();
+            runs_sampled += sampled;
+            runs_kept += kept;
             sys.lbm.step_with(sys.coupler.cells_mut());
             let c = Instant::now();
             let n = sys.dem.particles.len();
@@ -130,11 +134,12 @@ fn main() {
     );
     let tf = median(full_map);
     println!(
-        "solid-fraction update   {:9.2} ms  ({:.2}× plain; {:.1}% of the planes covered anew, {:.1}% of their covered rows sampled anew, map_grid {} Δx; every plane anew {:.2} ms, {:.2}× plain)",
+        "solid-fraction update   {:9.2} ms  ({:.2}× plain; {:.1}% of the planes covered anew, {:.1}% of their covered rows sampled anew, in those {:.1}% of the runs, map_grid {} Δx; every plane anew {:.2} ms, {:.2}× plain)",
         1e3 * tm,
         tm / tp,
         100.0 * remapped as f64 / maps as f64,
         100.0 * rows_sampled as f64 / (rows_sampled + rows_kept).max(1) as f64,
+        100.0 * runs_sampled as f64 / (runs_sampled + runs_kept).max(1) as f64,
         sys.coupler.params().map_grid,
         1e3 * tf,
         tf / tp

@@ -259,6 +259,12 @@ pub struct CouplingSection {
     /// a plane is covered anew only when one of its particles' rounded centres moves.
     /// The kind's default when absent (0: exact, except `sand_production`).
     pub map_grid: Option<f64>,
+    /// Weight `w` of the force applied in the step before in the hydrodynamic force
+    /// applied to the particles, `F = (1 − w) F_exchange + w F_before`: an
+    /// under-relaxation that keeps the coupling stable where a particle's covered
+    /// fluid is a large share of its mass (docs/model.md §4). The kind's default when
+    /// absent (0: none, except `sand_production`).
+    pub force_relaxation: Option<f64>,
 }
 
 fn d_depth() -> u32 {
@@ -277,6 +283,7 @@ impl Default for CouplingSection {
             substeps: None,
             max_displacement: d_max_disp(),
             map_grid: None,
+            force_relaxation: None,
         }
     }
 }
@@ -315,6 +322,11 @@ impl CouplingSection {
     /// `coupling.map_grid`, or the kind's `default` when absent.
     pub fn map_grid(&self, default: f64) -> f64 {
         self.map_grid.unwrap_or(default)
+    }
+
+    /// `coupling.force_relaxation`, or the kind's `default` when absent.
+    pub fn force_relaxation(&self, default: f64) -> f64 {
+        self.force_relaxation.unwrap_or(default)
     }
 
     /// The coupling crate's weighting.
@@ -369,6 +381,16 @@ impl CouplingSection {
                 "coupling.max_displacement",
                 self.max_displacement.to_string(),
                 "must be in (0, 1] lattice spacings per lattice step".into(),
+            ));
+        }
+        if let Some(w) = self.force_relaxation
+            && !(0.0..0.9).contains(&w)
+        {
+            return Err(ctx.invalid(
+                "coupling.force_relaxation",
+                w.to_string(),
+                "must be in [0, 0.9): the weight of the force before (0: the exchange's force as it is)"
+                    .into(),
             ));
         }
         if let Some(g) = self.map_grid

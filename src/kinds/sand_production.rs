@@ -683,6 +683,11 @@ fn d_bonds() -> BondsSection {
     }
 }
 
+/// `coupling.force_relaxation` of this kind: a packed sample at 10 cells per grain
+/// diameter shook itself apart without it (docs/sand_production.md, "At 10 cells per
+/// grain diameter").
+const FORCE_RELAXATION: f64 = 0.5;
+
 /// `coupling.map_grid` of this kind (Δx): docs/sand_production.md, "Covering only what
 /// moved".
 const MAP_GRID: f64 = 0.01;
@@ -1488,6 +1493,7 @@ impl Kind for SandProductionCase {
             sys = sys.with_pool(pool.clone());
         }
         sys.max_displacement = self.coupling.max_displacement;
+        sys.force_relaxation = self.coupling.force_relaxation(FORCE_RELAXATION);
         let mut model = SandModel {
             case: self.clone(),
             setup: s.clone(),

@@ -425,6 +425,7 @@ impl Kind for SettlingSphereCase {
             sys = sys.with_pool(pool.clone());
         }
         sys.max_displacement = self.coupling.max_displacement;
+        sys.force_relaxation = self.coupling.force_relaxation(0.0);
         let placement = (!boxed && self.sphere.position.is_none()).then_some(self.sphere.placement);
         let correction = placement.map(|p| {
             let l = s.wall_distance.unwrap_or(f64::INFINITY);

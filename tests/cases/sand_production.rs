@@ -298,6 +298,58 @@ fn the_lattice_step_puts_the_fastest_grain_at_a_third_of_the_mach_limit() {
     );
 }
 
+/// The small example's sample at 10 cells per grain diameter (`lattice.dx = 1e-4`),
+/// 0.003 s of injection: without the coupling's force under-relaxation the grains'
+/// kinetic energy grows a hundredfold and more (the explicit coupling's overshoot,
+/// docs/sand_production.md, "At 10 cells per grain diameter"); with the kind's default
+/// it does not grow.
+#[test]
+fn at_ten_cells_per_diameter_the_relaxed_coupling_keeps_the_sample_still() {
+    let _io = crate::io_lock();
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let path = root.join("examples/sand_production.toml");
+    let example = std::fs::read_to_string(&path).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let energy = |relaxation: Option<f64>| -> Vec<f64> {
+        let mut text = example
+            .replace("dx = 2e-4 ", "dx = 1e-4 ")
+            .replace(
+                "duration = 0.05 ",
+                "duration = 0.003\noutput_interval = 0.0002 ",
+            )
+            .replace("permeability_every = 5 ", "permeability_every = 0 ")
+            .replace("paraview = true ", "paraview = false ");
+        if let Some(w) = relaxation {
+            text = text.replace(
+                "map_grid = 0.01 ",
+                &format!("force_relaxation = {w}\nmap_grid = 0.01 "),
+            );
+        }
+        let out = dir.path().join(format!("{relaxation:?}"));
+        let opts = RunOptions {
+            threads: Some(2),
+            progress: false,
+            ..RunOptions::new(&out)
+        };
+        let case = Case::parse(&text, Some(&path)).unwrap();
+        lbdem::run(&case, &opts).unwrap();
+        let h5 = hdf5::File::open(out.join("results.h5")).unwrap();
+        h5.dataset("timeseries/kinetic_energy_j")
+            .unwrap()
+            .read_raw::<f64>()
+            .unwrap()
+    };
+    let growth = |e: &[f64]| {
+        let low = e[1..].iter().cloned().fold(f64::INFINITY, f64::min);
+        e[e.len() - 1] / low
+    };
+    let (relaxed, explicit) = (energy(None), energy(Some(0.0)));
+    eprintln!("relaxed {relaxed:?}\nexplicit {explicit:?}");
+    assert!(growth(&explicit) > 100.0, "{explicit:?}");
+    assert!(growth(&relaxed) < 2.0, "{relaxed:?}");
+    assert!(relaxed[relaxed.len() - 1] < relaxed[1], "{relaxed:?}");
+}
+
 /// Runs the tiny case with the grains held and `weighting` for 0.5 s; returns the
 /// summary, the mean outflow and inflow over the second half (kg/s) and the output
 /// folder.

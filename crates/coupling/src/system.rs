@@ -65,10 +65,16 @@ pub struct CoupledSystem {
     pub substeps: u32,
     /// Largest displacement of a particle in one lattice step (Δx); 0.5 by default.
     pub max_displacement: f64,
-    /// Hydrodynamic force on each particle in the last step (N).
+    /// Weight `w` of the force applied in the step before ([`CoupledSystem::step`]);
+    /// 0 by default.
+    pub force_relaxation: f64,
+    /// Hydrodynamic force applied to each particle in the last step (N), in the
+    /// particles' order at its end.
     pub hydro_force: Vec<Vec3>,
-    /// Hydrodynamic torque on each particle in the last step (N m).
+    /// Hydrodynamic torque applied to each particle in the last step (N m).
     pub hydro_torque: Vec<Vec3>,
+    /// The force and torque of the step before, while a step blends them in.
+    before: (Vec<Vec3>, Vec<Vec3>),
     /// Ids and positions at the start of the last step, for the displacement check.
     start_ids: Vec<u64>,
     start: Vec<Vec3>,
@@ -108,8 +114,10 @@ impl CoupledSystem {
             coupler,
             substeps,
             max_displacement: 0.5,
+            force_relaxation: 0.0,
             hydro_force: Vec::new(),
             hydro_torque: Vec::new(),
+            before: (Vec::new(), Vec::new()),
             start_ids: Vec::new(),
             start: Vec::new(),
             pool: None,
@@ -166,6 +174,17 @@ impl CoupledSystem {
     /// One coupled step: cover the lattice with the particles, stream and collide with
     /// the PSM term, reduce the hydrodynamic force and torque, then advance the DEM by
     /// `substeps` steps with them held fixed.
+    ///
+    /// With [`CoupledSystem::force_relaxation`] `w > 0`, what is applied is
+    /// `(1 − w) F + w F_before`, `F` the exchange's and `F_before` what was applied in
+    /// the step before (likewise the torque). The explicit coupling pushes a particle
+    /// back for a whole lattice step with the momentum its covered fluid took up; where
+    /// that fluid is a large share of the particle's mass (most of a grain's cells wholly
+    /// covered, at 10 cells per diameter), each step's reply overshot the last and a
+    /// packed sample shook itself apart (docs/model.md §4). Relaxed, a change of the
+    /// particle's velocity is answered by `w − (1 − w) k` of itself per step instead of
+    /// `−k`, `k` the covered fluid's share of the mass: stable up to `k = 3` at
+    /// `w = ½` instead of `k = 1`, at the price of a lag of `w / (1 − w)` lattice steps.
     pub fn step(&mut self) -> Result<(), CouplingError> {
         match self.pool.clone() {
             Some(pool) => pool.install(|| self.step_inner()),
@@ -175,6 +194,12 @@ impl CoupledSystem {
 
     fn step_inner(&mut self) -> Result<(), CouplingError> {
         let n = self.dem.particles.len();
+        let w = self.force_relaxation;
+        let blend = w > 0.0 && self.hydro_force.len() == n;
+        if blend {
+            std::mem::swap(&mut self.hydro_force, &mut self.before.0);
+            std::mem::swap(&mut self.hydro_torque, &mut self.before.1);
+        }
         self.coupler.step(
             &mut self.lbm,
             &self.dem.particles,
@@ -182,6 +207,15 @@ impl CoupledSystem {
             &mut self.hydro_force,
             &mut self.hydro_torque,
         );
+        if blend {
+            let (f0, t0) = &self.before;
+            for (f, b) in self.hydro_force.iter_mut().zip(f0) {
+                *f = *f * (1.0 - w) + b * w;
+            }
+            for (t, b) in self.hydro_torque.iter_mut().zip(t0) {
+                *t = *t * (1.0 - w) + b * w;
+            }
+        }
         let p = &mut self.dem.particles;
         p.external_force.copy_from_slice(&self.hydro_force);
         p.external_torque.copy_from_slice(&self.hydro_torque);
@@ -190,6 +224,16 @@ impl CoupledSystem {
         self.start_ids.clear();
         self.start_ids.extend_from_slice(&p.id);
         self.dem.run(self.substeps as u64);
+        if self.dem.particles.len() != n {
+            // Particles left through a hole, others took their places: the applied
+            // force follows its particles, for the next step's blend and the output.
+            let at: std::collections::HashMap<u64, usize> =
+                self.start_ids.iter().copied().zip(0..).collect();
+            let p = &self.dem.particles;
+            let follow = |v: &[Vec3]| p.id.iter().map(|id| v[at[id]]).collect::<Vec<_>>();
+            self.hydro_force = follow(&self.hydro_force);
+            self.hydro_torque = follow(&self.hydro_torque);
+        }
         // Displacement check by id (particles may have left through a hole).
         let dx = self.coupler.units().dx;
         let limit = self.max_displacement;
