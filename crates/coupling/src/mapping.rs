@@ -333,19 +333,16 @@ impl Plane {
     /// in the same order, none of them moved (a particle whose mapped centre and id
     /// are unchanged gives the same pieces and fractions).
     fn row_unchanged(&self, y: usize, new: std::ops::Range<usize>) -> bool {
-        let prev = &self.prev;
-        let (a, b) = (
-            if y == 0 {
-                0
-            } else {
-                prev.row_end[y - 1] as usize
-            },
-            prev.row_end[y] as usize,
-        );
-        b - a == new.len()
+        self.same_pieces(new, self.prev_row_start(y)..self.prev.row_end[y] as usize)
+    }
+
+    /// Whether the pieces `new` are the previous covering's pieces `old`: as many, of
+    /// the same particles in the same order, none of which moved.
+    fn same_pieces(&self, new: std::ops::Range<usize>, old: std::ops::Range<usize>) -> bool {
+        new.len() == old.len()
             && self.pieces[new]
                 .iter()
-                .zip(&prev.pieces[a..b])
+                .zip(&self.prev.pieces[old])
                 .all(|(q, o)| {
                     !self.slot_moved[q.slot as usize]
                         && self.bin[q.slot as usize].0 == self.last_bin[o.slot as usize].0
@@ -460,15 +457,7 @@ impl Plane {
         }
         let og = *cursor;
         let (oh, hi) = Self::run_end(&prev.pieces, og, end);
-        let same = oh - og == h - g
-            && self.pieces[g..h]
-                .iter()
-                .zip(&prev.pieces[og..oh])
-                .all(|(q, o)| {
-                    !self.slot_moved[q.slot as usize]
-                        && self.bin[q.slot as usize].0 == self.last_bin[o.slot as usize].0
-                });
-        if !same {
+        if !self.same_pieces(g..h, og..oh) {
             return None;
         }
         // The run's cells: those of the row's nodes (`base + x`) within its interval

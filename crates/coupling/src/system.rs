@@ -208,13 +208,13 @@ impl CoupledSystem {
             &mut self.hydro_torque,
         );
         if blend {
-            let (f0, t0) = &self.before;
-            for (f, b) in self.hydro_force.iter_mut().zip(f0) {
-                *f = *f * (1.0 - w) + b * w;
-            }
-            for (t, b) in self.hydro_torque.iter_mut().zip(t0) {
-                *t = *t * (1.0 - w) + b * w;
-            }
+            let mix = |now: &mut [Vec3], before: &[Vec3]| {
+                for (v, b) in now.iter_mut().zip(before) {
+                    *v = *v * (1.0 - w) + b * w;
+                }
+            };
+            mix(&mut self.hydro_force, &self.before.0);
+            mix(&mut self.hydro_torque, &self.before.1);
         }
         let p = &mut self.dem.particles;
         p.external_force.copy_from_slice(&self.hydro_force);
