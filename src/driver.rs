@@ -52,7 +52,9 @@ pub struct RunOptions {
 pub struct RunProgress {
     /// Steps done.
     pub position: AtomicU64,
-    /// The run's step budget (its `max_steps` or duration in steps).
+    /// The run's step budget (its `max_steps` or duration in steps); 0 while the run
+    /// builds, before its budget is known. Stored after `position` with `Release`
+    /// ordering: load it first, with `Acquire`.
     pub length: AtomicU64,
 }
 
@@ -844,8 +846,10 @@ impl Progress {
     /// Starts a phase of `len` steps.
     pub fn set_length(&self, len: u64) {
         if let Some(w) = &self.watch {
-            w.length.store(len, Ordering::Relaxed);
+            // The position first: a watcher that reads the new length (Acquire)
+            // then sees this phase's position, not the last phase's.
             w.position.store(0, Ordering::Relaxed);
+            w.length.store(len, Ordering::Release);
         }
         self.bar.set_length(len);
         self.bar.set_position(0);

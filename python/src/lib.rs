@@ -194,11 +194,13 @@ fn run(
     let job = case.map(|c| c.case.clone());
     let mut shown = (u64::MAX, u64::MAX);
     let mut report = |py: Python<'_>| -> PyResult<()> {
-        let now = (
-            watch.position.load(Ordering::Relaxed),
-            watch.length.load(Ordering::Relaxed),
-        );
+        // Until the run has set its step budget (while it builds) there is nothing
+        // to show; a phase's length is read before its position, which is clamped to
+        // it, so a phase change never shows more steps done than the budget.
+        let length = watch.length.load(Ordering::Acquire);
+        let now = (watch.position.load(Ordering::Acquire).min(length), length);
         if let Some(cb) = &callback
+            && length > 0
             && now != shown
         {
             shown = now;
