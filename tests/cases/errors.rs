@@ -238,6 +238,10 @@ fn docs_errors_table_is_true() {
         let example = &quoted(cells[1])[0];
         let change = quoted(cells[2]);
         let (old, new) = match change.as_slice() {
+            // A key the example does not set: a line added after the quoted one.
+            [old, added] if cells[2].contains("(line added after)") => {
+                (old.clone(), format!("{old}\n{added}"))
+            }
             [old, new] => (old.clone(), new.clone()),
             [old] if cells[2].contains("(deleted)") => (old.clone(), String::new()),
             _ => panic!("{line}"),
