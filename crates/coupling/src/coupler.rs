@@ -150,7 +150,7 @@ impl Coupler {
     /// Solid fraction `γ` of each covered cell (capped at 1), in the order of
     /// [`Coupler::cells`].
     pub fn solid_fractions(&self) -> impl Iterator<Item = f64> + '_ {
-        self.planes.iter().flat_map(|p| p.cover.iter().map(|c| c.0))
+        self.planes.iter().flat_map(|p| p.now.cover.iter().map(|c| c.0))
     }
 
     /// The lattice position (node units) of an SI point.
@@ -275,7 +275,7 @@ impl Coupler {
         let [nx, ny, nz] = self.dims;
         let mut out = vec![0.0; nx * ny * nz];
         for (plane, cells) in self.planes.iter().zip(self.cells.planes()) {
-            for (&node, &(g, _)) in cells.nodes().iter().zip(&plane.cover) {
+            for (&node, &(g, _)) in cells.nodes().iter().zip(&plane.now.cover) {
                 out[node as usize] = g;
             }
         }

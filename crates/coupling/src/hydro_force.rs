@@ -19,15 +19,15 @@ impl Plane {
             .resize(self.slots.len(), (Vec3::zeros(), Vec3::zeros()));
         let (nodes, exchange) = (cells.nodes(), cells.exchange());
         let mut k = 0;
-        while k < self.cover.len() {
-            let owner = self.cover[k].1;
+        while k < self.now.cover.len() {
+            let owner = self.now.cover[k].1;
             if owner & SHARED == 0 && point == SurfacePoint::Node {
                 // The run of cells of one piece (one row of one particle): with the
                 // arm (x_k, dy, dz), Σ arm × f needs only Σ f and Σ x_k f.
-                let piece = &self.pieces[owner as usize];
+                let piece = &self.now.pieces[owner as usize];
                 let x0 = piece.x0 as f64 - self.slots[piece.slot as usize].c[0];
                 let (mut sum, mut xy, mut xz) = ([0.0f64; 3], 0.0, 0.0);
-                while k < self.cover.len() && self.cover[k].1 == owner {
+                while k < self.now.cover.len() && self.now.cover[k].1 == owner {
                     let (e, x) = (exchange[k], nodes[k] as f64 + x0);
                     for d in 0..3 {
                         sum[d] -= e[d];
@@ -46,9 +46,9 @@ impl Plane {
                 );
                 continue;
             }
-            let (idx, ex, gamma) = (nodes[k], exchange[k], self.cover[k].0);
+            let (idx, ex, gamma) = (nodes[k], exchange[k], self.now.cover[k].0);
             let mut add = |q: u32, f: [f64; 3], gamma: f64| {
-                let piece = &self.pieces[q as usize];
+                let piece = &self.now.pieces[q as usize];
                 let node = piece.arm(idx, self.slots[piece.slot as usize].c[0]);
                 let arm = point.arm(node, gamma);
                 let (f, arm) = (Vec3::from(f), Vec3::from(arm));
@@ -63,9 +63,9 @@ impl Plane {
                 let start = if j == 0 {
                     0
                 } else {
-                    self.shared_end[j - 1] as usize
+                    self.now.shared_end[j - 1] as usize
                 };
-                for &(q, share, gamma) in &self.shared[start..self.shared_end[j] as usize] {
+                for &(q, share, gamma) in &self.now.shared[start..self.now.shared_end[j] as usize] {
                     add(q, ex.map(|x| x * -share), gamma);
                 }
             }

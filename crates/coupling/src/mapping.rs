@@ -60,17 +60,10 @@ pub(crate) struct Plane {
     pub(crate) covered: bool,
     pub(crate) remap: bool,
     pub(crate) slots: Vec<Slot>,
-    pub(crate) pieces: Vec<Piece>,
-    /// Buffers of the sort of the pieces by row.
+    /// The covering this map makes.
+    pub(crate) now: Covering,
+    /// Buffer of the sort of the pieces by row.
     pub(crate) sorted: Vec<Piece>,
-    pub(crate) row_count: Vec<u32>,
-    /// Per covered cell (in the order of the lattice's plane cells): its solid fraction
-    /// `γ` (capped at 1), and its owner — the index of the one piece that covers it, or
-    /// `SHARED | k` for the `k`-th shared cell, whose shares `(piece, γ_i / Σ γ, γ_i)`
-    /// are `shared[shared_end[k − 1] .. shared_end[k]]`.
-    pub(crate) cover: Vec<(f64, u32)>,
-    pub(crate) shared: Vec<(u32, f64, f64)>,
-    pub(crate) shared_end: Vec<u32>,
     /// Entries `(x, piece, γ)` of a row's overlapping pieces, to be merged.
     pub(crate) scratch: Vec<(u32, u32, f64)>,
     /// γ of the cells of a row one piece covers.
@@ -79,11 +72,11 @@ pub(crate) struct Plane {
     pub(crate) partial: Vec<(Vec3, Vec3)>,
     /// Per slot: whether its particle's id or mapped centre changed since the last map.
     pub(crate) slot_moved: Vec<bool>,
-    /// `row_cells[y]`: the first cell (of `cover`) of row `y`; `ny + 1` entries.
-    pub(crate) row_cells: Vec<u32>,
-    /// The covering before this map, for the rows it keeps: its pieces and their
-    /// ends by row, cells, shares, and the nodes and weights it gave the lattice.
+    /// The covering before this map, for the rows it keeps, and the nodes and
+    /// weights it gave the lattice.
     pub(crate) prev: Covering,
+    pub(crate) prev_nodes: Vec<u32>,
+    pub(crate) prev_weights: Vec<f64>,
     /// Rows with cells sampled anew and rows kept by the last map (when it remapped),
     /// and, in the rows sampled anew, the runs of overlapping pieces sampled anew and
     /// the runs kept.
@@ -93,17 +86,24 @@ pub(crate) struct Plane {
     pub(crate) runs_kept: usize,
 }
 
-/// A plane's covering as the map before left it.
+/// A plane's covering: the pieces by row, and the covered cells' fractions and shares.
 #[derive(Clone, Debug, Default)]
 pub(crate) struct Covering {
+    /// Each particle's x-interval on each row it crosses, by row, then x, then
+    /// particle.
     pub(crate) pieces: Vec<Piece>,
+    /// `row_end[y]`: the end of row `y`'s pieces (while the pieces are sorted, the
+    /// counting sort's counts).
     pub(crate) row_end: Vec<u32>,
+    /// `row_cells[y]`: the first cell (of `cover`) of row `y`; `ny + 1` entries.
     pub(crate) row_cells: Vec<u32>,
+    /// Per covered cell (in the order of the lattice's plane cells): its solid fraction
+    /// `γ` (capped at 1), and its owner — the index of the one piece that covers it, or
+    /// `SHARED | k` for the `k`-th shared cell, whose shares `(piece, γ_i / Σ γ, γ_i)`
+    /// are `shared[shared_end[k − 1] .. shared_end[k]]`.
     pub(crate) cover: Vec<(f64, u32)>,
     pub(crate) shared: Vec<(u32, f64, f64)>,
     pub(crate) shared_end: Vec<u32>,
-    pub(crate) nodes: Vec<u32>,
-    pub(crate) weights: Vec<f64>,
 }
 
 /// What every plane's mapping shares.
@@ -199,24 +199,18 @@ impl Plane {
         // Keep the covering before, for the rows whose spheres did not move.
         let keep = self.covered;
         if keep {
-            let prev = &mut self.prev;
-            std::mem::swap(&mut self.pieces, &mut prev.pieces);
-            std::mem::swap(&mut self.row_count, &mut prev.row_end);
-            std::mem::swap(&mut self.row_cells, &mut prev.row_cells);
-            std::mem::swap(&mut self.cover, &mut prev.cover);
-            std::mem::swap(&mut self.shared, &mut prev.shared);
-            std::mem::swap(&mut self.shared_end, &mut prev.shared_end);
-            prev.nodes.clear();
-            prev.nodes.extend_from_slice(out.nodes());
-            prev.weights.clear();
-            prev.weights.extend_from_slice(out.weights());
+            std::mem::swap(&mut self.now, &mut self.prev);
+            self.prev_nodes.clear();
+            self.prev_nodes.extend_from_slice(out.nodes());
+            self.prev_weights.clear();
+            self.prev_weights.extend_from_slice(out.weights());
         }
         out.clear();
-        self.cover.clear();
-        self.shared.clear();
-        self.shared_end.clear();
-        self.pieces.clear();
-        self.row_cells.clear();
+        self.now.cover.clear();
+        self.now.shared.clear();
+        self.now.shared_end.clear();
+        self.now.pieces.clear();
+        self.now.row_cells.clear();
         (self.rows_sampled, self.rows_kept) = (0, 0);
         (self.runs_sampled, self.runs_kept) = (0, 0);
         for (slot, (&(_, k), s)) in self.bin.iter().zip(&self.slots).enumerate() {
@@ -242,7 +236,7 @@ impl Plane {
                 let base = dims[0] * (jy + dims[1] * kz as i64);
                 let mut push = |lo: i64, hi: i64, shift: i64| {
                     if lo <= hi {
-                        self.pieces.push(Piece {
+                        self.now.pieces.push(Piece {
                             row: jy as u32,
                             slot: slot as u32,
                             lo: lo as u32,
@@ -273,30 +267,30 @@ impl Plane {
         // Pieces by row (a counting sort: they come per particle, row by row), then by
         // x and particle within a row (an insertion sort of the row's few).
         let ny = dims[1] as usize;
-        self.row_count.clear();
-        self.row_count.resize(ny + 1, 0);
-        for q in &self.pieces {
-            self.row_count[q.row as usize + 1] += 1;
+        self.now.row_end.clear();
+        self.now.row_end.resize(ny + 1, 0);
+        for q in &self.now.pieces {
+            self.now.row_end[q.row as usize + 1] += 1;
         }
         for y in 0..ny {
-            self.row_count[y + 1] += self.row_count[y];
+            self.now.row_end[y + 1] += self.now.row_end[y];
         }
         self.sorted.clear();
         self.sorted.resize(
-            self.pieces.len(),
-            self.pieces.first().copied().unwrap_or_default(),
+            self.now.pieces.len(),
+            self.now.pieces.first().copied().unwrap_or_default(),
         );
-        for q in &self.pieces {
-            let at = &mut self.row_count[q.row as usize];
+        for q in &self.now.pieces {
+            let at = &mut self.now.row_end[q.row as usize];
             self.sorted[*at as usize] = *q;
             *at += 1;
         }
-        std::mem::swap(&mut self.pieces, &mut self.sorted);
-        // Now row_count[y] is the end of row y's pieces.
+        std::mem::swap(&mut self.now.pieces, &mut self.sorted);
+        // Now row_end[y] is the end of row y's pieces.
         let mut start = 0;
         for y in 0..ny {
-            let end = self.row_count[y] as usize;
-            let row = &mut self.pieces[start..end];
+            let end = self.now.row_end[y] as usize;
+            let row = &mut self.now.pieces[start..end];
             for i in 1..row.len() {
                 let mut j = i;
                 while j > 0 && (row[j - 1].lo, row[j - 1].slot) > (row[j].lo, row[j].slot) {
@@ -311,10 +305,10 @@ impl Plane {
             let start = if y == 0 {
                 0
             } else {
-                self.row_count[y - 1] as usize
+                self.now.row_end[y - 1] as usize
             };
-            let end = self.row_count[y] as usize;
-            self.row_cells.push(self.cover.len() as u32);
+            let end = self.now.row_end[y] as usize;
+            self.now.row_cells.push(self.now.cover.len() as u32);
             if start == end {
                 continue;
             }
@@ -326,7 +320,7 @@ impl Plane {
                 self.rows_sampled += 1;
             }
         }
-        self.row_cells.push(self.cover.len() as u32);
+        self.now.row_cells.push(self.now.cover.len() as u32);
     }
 
     /// Whether row `y`'s pieces `new` are the previous covering's: the same particles
@@ -340,7 +334,7 @@ impl Plane {
     /// the same particles in the same order, none of which moved.
     fn same_pieces(&self, new: std::ops::Range<usize>, old: std::ops::Range<usize>) -> bool {
         new.len() == old.len()
-            && self.pieces[new]
+            && self.now.pieces[new]
                 .iter()
                 .zip(&self.prev.pieces[old])
                 .all(|(q, o)| {
@@ -381,10 +375,10 @@ impl Plane {
         let prev = &self.prev;
         let renumber = |q: u32| q - old_start as u32 + start as u32;
         let (a, b) = (cells.start, cells.end);
-        let first = self.cover.len();
+        let first = self.now.cover.len();
         for &(gamma, owner) in &prev.cover[a..b] {
             if owner & SHARED == 0 {
-                self.cover.push((gamma, renumber(owner)));
+                self.now.cover.push((gamma, renumber(owner)));
                 continue;
             }
             let j = (owner & !SHARED) as usize;
@@ -393,18 +387,18 @@ impl Plane {
             } else {
                 prev.shared_end[j - 1] as usize
             };
-            self.shared.extend(
+            self.now.shared.extend(
                 prev.shared[from..prev.shared_end[j] as usize]
                     .iter()
                     .map(|&(q, share, g)| (renumber(q), share, g)),
             );
-            self.cover
-                .push((gamma, SHARED | self.shared_end.len() as u32));
-            self.shared_end.push(self.shared.len() as u32);
+            self.now.cover
+                .push((gamma, SHARED | self.now.shared_end.len() as u32));
+            self.now.shared_end.push(self.now.shared.len() as u32);
         }
         // The cells into the lattice's plane by runs of consecutive nodes.
-        let (nodes, weights) = (&prev.nodes[a..b], &prev.weights[a..b]);
-        let cover = &self.cover[first..];
+        let (nodes, weights) = (&self.prev_nodes[a..b], &self.prev_weights[a..b]);
+        let cover = &self.now.cover[first..];
         let mut k = 0;
         while k < nodes.len() {
             let mut e = k + 1;
@@ -447,7 +441,7 @@ impl Plane {
     ) -> Option<(usize, std::ops::Range<usize>)> {
         let prev = &self.prev;
         let end = prev.row_end[y] as usize;
-        let lo = self.pieces[g].lo;
+        let lo = self.now.pieces[g].lo;
         // The previous runs before this one's first node are passed for good.
         while *cursor < end && prev.pieces[*cursor].lo < lo {
             *cursor = Self::run_end(&prev.pieces, *cursor, end).0;
@@ -463,7 +457,7 @@ impl Plane {
         // The run's cells: those of the row's nodes (`base + x`) within its interval
         // (a row's cells are in node order, and runs do not overlap).
         let cells = prev.row_cells[y] as usize..prev.row_cells[y + 1] as usize;
-        let nodes = &prev.nodes[cells.clone()];
+        let nodes = &self.prev_nodes[cells.clone()];
         let (first, last) = (base + lo, base + hi);
         let a = nodes.partition_point(|&n| n < first);
         let b = nodes.partition_point(|&n| n <= last);
@@ -490,8 +484,8 @@ impl Plane {
         let mut g = row.start;
         while g < row.end {
             // The run g..h of pieces on one row whose intervals overlap.
-            let (h, _) = Self::run_end(&self.pieces, g, row.end);
-            let row = self.pieces[g].row;
+            let (h, _) = Self::run_end(&self.now.pieces, g, row.end);
+            let row = self.now.pieces[g].row;
             let base = (dims[0] as u32) * (row + dims[1] as u32 * kz as u32);
             if keep && let Some((og, cells)) = self.kept_run(y, (g, h), base, &mut cursor) {
                 self.keep_cells(cells, og, g, out, cx.point);
@@ -501,7 +495,7 @@ impl Plane {
             }
             self.runs_sampled += 1;
             if h == g + 1 {
-                let q = self.pieces[g];
+                let q = self.now.pieces[g];
                 let s = &self.slots[q.slot as usize];
                 let (first, last) = (base + q.lo, base + q.hi);
                 // The cells wholly inside need no sampling: the nodes idx with
@@ -551,7 +545,7 @@ impl Plane {
                             (w, s.velocity(cx.point.arm(arm, gamma)))
                         }
                     });
-                    self.cover.extend(run.iter().map(|&x| (x, g as u32)));
+                    self.now.cover.extend(run.iter().map(|&x| (x, g as u32)));
                     lo = hi;
                 }
             } else {
@@ -573,7 +567,7 @@ impl Plane {
     ) {
         self.scratch.clear();
         for q in run {
-            let piece = &self.pieces[q];
+            let piece = &self.now.pieces[q];
             let s = &self.slots[piece.slot as usize];
             for idx in base + piece.lo..=base + piece.hi {
                 let gamma = s.sampler.fraction(piece.arm(idx, s.c[0]));
@@ -594,7 +588,7 @@ impl Plane {
                 end += 1;
             }
             let velocity = |&(idx, q, gamma): &(u32, u32, f64)| {
-                let piece = &self.pieces[q as usize];
+                let piece = &self.now.pieces[q as usize];
                 let s = &self.slots[piece.slot as usize];
                 s.velocity(cx.point.arm(piece.arm(idx, s.c[0]), gamma))
             };
@@ -605,7 +599,7 @@ impl Plane {
                     cx.weighting.weight(gamma, cx.tau),
                     velocity(&e[k]),
                 );
-                self.cover.push((gamma, e[k].1));
+                self.now.cover.push((gamma, e[k].1));
             } else {
                 let (mut sum, mut v) = (0.0, [0.0; 3]);
                 for entry in &e[k..end] {
@@ -616,7 +610,7 @@ impl Plane {
                     sum += entry.2;
                 }
                 let inv = 1.0 / sum;
-                self.shared.extend(
+                self.now.shared.extend(
                     e[k..end]
                         .iter()
                         .map(|entry| (entry.1, entry.2 * inv, entry.2)),
@@ -627,9 +621,9 @@ impl Plane {
                     cx.weighting.weight(gamma, cx.tau),
                     v.map(|x| x / sum),
                 );
-                self.cover
-                    .push((gamma, SHARED | self.shared_end.len() as u32));
-                self.shared_end.push(self.shared.len() as u32);
+                self.now.cover
+                    .push((gamma, SHARED | self.now.shared_end.len() as u32));
+                self.now.shared_end.push(self.now.shared.len() as u32);
             }
             k = end;
         }
@@ -642,7 +636,7 @@ impl Plane {
     /// operations, so that the result is the same to the last bit.
     pub(crate) fn refresh(&self, out: &mut PlaneCells, point: SurfacePoint) {
         let (nodes, velocities) = out.nodes_and_velocities_mut();
-        for ((&idx, &(gamma, owner)), v) in nodes.iter().zip(&self.cover).zip(velocities) {
+        for ((&idx, &(gamma, owner)), v) in nodes.iter().zip(&self.now.cover).zip(velocities) {
             *v = self.cell_velocity(idx, gamma, owner, point);
         }
     }
@@ -658,9 +652,9 @@ impl Plane {
         let from = if j == 0 {
             0
         } else {
-            self.shared_end[j - 1] as usize
+            self.now.shared_end[j - 1] as usize
         };
-        self.shared_velocity(&self.shared[from..self.shared_end[j] as usize], idx, point)
+        self.shared_velocity(&self.now.shared[from..self.now.shared_end[j] as usize], idx, point)
     }
 
     /// The surface velocity of piece `q`'s sphere at node `idx`, a cell it covers by
@@ -673,7 +667,7 @@ impl Plane {
         gamma: f64,
         point: SurfacePoint,
     ) -> [f64; 3] {
-        let piece = &self.pieces[q as usize];
+        let piece = &self.now.pieces[q as usize];
         let s = &self.slots[piece.slot as usize];
         s.velocity(point.arm(piece.arm(idx, s.c[0]), gamma))
     }
