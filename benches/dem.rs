@@ -8,7 +8,9 @@
 //! (e.g. `unbonded-1`: only that row, for profiling), `LBDEM_BENCH_LAMMPS=DIR`: write
 //! the unbonded packing as `DIR/packing.data` and the matching LAMMPS parameters as
 //! `DIR/vars` (`-var` arguments for `benches/lammps/in.hertz`), then stop — the
-//! side-by-side run of `benches/lammps/run.sh`.
+//! side-by-side run of `benches/lammps/run.sh`; `LBDEM_BENCH_SHUFFLE=1`: the spheres in
+//! a random order in memory (as a generator without spatial order would leave them),
+//! to measure what the memory order costs.
 
 use std::sync::Arc;
 use std::time::Instant;
@@ -42,13 +44,23 @@ fn packing(bonded: bool, pool: Arc<rayon::ThreadPool>) -> DemSystem {
     let mut rng = testkit::Lcg::new(99u64);
     let mut rnd = || rng.uniform();
     let mut p = Particles::new();
+    let mut spheres = Vec::new();
     for k in 0..nz {
         for j in 0..ny {
             for i in 0..nx {
                 let x = Vec3::new(i as Real + 0.5, j as Real + 0.5, k as Real + 0.5) * s;
-                p.add(x, r * (0.95 + 0.1 * rnd()), m.density, 0);
+                spheres.push((x, r * (0.95 + 0.1 * rnd())));
             }
         }
+    }
+    if std::env::var("LBDEM_BENCH_SHUFFLE").is_ok() {
+        for a in (1..spheres.len()).rev() {
+            let b = ((rnd() * (a + 1) as Real) as usize).min(a);
+            spheres.swap(a, b);
+        }
+    }
+    for (x, rad) in spheres {
+        p.add(x, rad, m.density, 0);
     }
     let hi = Vec3::new(nx as Real, ny as Real, nz as Real) * s;
     let walls = vec![
