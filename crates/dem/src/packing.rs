@@ -168,7 +168,6 @@ pub fn random_sample(spec: &PackingSpec) -> Result<Particles, DemError> {
     let cell = 2.0 * rmax;
     let dims = [0, 1, 2].map(|d| ((spec.box_size[d] / cell).floor() as usize).max(1));
     let mut grid: Vec<Vec<usize>> = vec![Vec::new(); dims[0] * dims[1] * dims[2]];
-    let mut placed_at: Vec<(Vec3, Real, u64)> = Vec::with_capacity(radii.len());
     let mut p = Particles::new();
     let cell_of = |x: &Vec3| [0, 1, 2].map(|d| ((x[d] / cell) as usize).min(dims[d] - 1));
     for &r in &radii {
@@ -203,7 +202,6 @@ pub fn random_sample(spec: &PackingSpec) -> Result<Particles, DemError> {
             if free {
                 let id = p.add(x, r, spec.material.density, 0);
                 grid[c[0] + dims[0] * (c[1] + dims[1] * c[2])].push(p.index_of(id).unwrap());
-                placed_at.push((x, r, morton(c)));
                 placed = true;
                 break;
             }
@@ -216,33 +214,7 @@ pub fn random_sample(spec: &PackingSpec) -> Result<Particles, DemError> {
             });
         }
     }
-    // Placed largest first at random, the spheres would lie in memory in no spatial
-    // order: a contact or bond would join two particles far apart in the arrays, and a
-    // sample larger than a core's cache would be stepped from the shared cache (27%
-    // slower, the bonded DEM bench shuffled). Numbered in the Morton order of their
-    // placement cells instead (ties in placement order), neighbours are near in memory.
-    let mut order: Vec<usize> = (0..placed_at.len()).collect();
-    order.sort_by_key(|&k| placed_at[k].2);
-    let mut sorted = Particles::new();
-    for k in order {
-        let (x, r, _) = placed_at[k];
-        sorted.add(x, r, spec.material.density, 0);
-    }
-    Ok(sorted)
-}
-
-/// The Morton (Z-order) key of a cell: the bits of its three indices interleaved, so
-/// that cells near in space are mostly near in the key (21 bits an axis).
-fn morton(c: [usize; 3]) -> u64 {
-    let spread = |v: usize| {
-        let mut x = (v as u64) & 0x1f_ffff;
-        x = (x | (x << 32)) & 0x1f_0000_0000_ffff;
-        x = (x | (x << 16)) & 0x1f_0000_ff00_00ff;
-        x = (x | (x << 8)) & 0x100f_00f0_0f00_f00f;
-        x = (x | (x << 4)) & 0x10c3_0c30_c30c_30c3;
-        (x | (x << 2)) & 0x1249_2492_4924_9249
-    };
-    spread(c[0]) | (spread(c[1]) << 1) | (spread(c[2]) << 2)
+    Ok(p)
 }
 
 /// Generates, compacts and (optionally) bonds a packing.
@@ -481,61 +453,5 @@ pub fn update_areas(sys: &mut DemSystem) {
     ];
     for (w, a) in sys.walls.iter_mut().zip(areas) {
         w.area = Some((a - w.hole_area()).max(0.0));
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn morton_interleaves_the_three_indices() {
-        assert_eq!(morton([1, 0, 0]), 1);
-        assert_eq!(morton([0, 1, 0]), 2);
-        assert_eq!(morton([0, 0, 1]), 4);
-        assert_eq!(morton([3, 3, 3]), 63);
-        assert_eq!(morton([2, 0, 0]), 8);
-        let top = (1 << 21) - 1;
-        assert_eq!(morton([top, top, top]), (1u64 << 63) - 1);
-    }
-
-    #[test]
-    fn a_random_sample_lies_in_memory_in_spatial_order() {
-        let spec = PackingSpec {
-            count: 2000,
-            radii: RadiusDistribution::Uniform { min: 4e-4, max: 6e-4 },
-            box_size: Vec3::new(0.03, 0.02, 0.02),
-            origin: Vec3::new(0.01, -0.01, 0.0),
-            hole: None,
-            material: Material {
-                density: 2650.0,
-                young: 1e8,
-                poisson: 0.3,
-                friction: 0.45,
-                restitution: 0.5,
-                rolling_friction: 0.0,
-            },
-            seed: 7,
-            stress: 0.0,
-            confinement: Confinement::Isotropic,
-            stress_tolerance: 0.0,
-            volume_tolerance: 0.0,
-            kinetic_tolerance: 0.0,
-            dt_fraction: 0.15,
-            max_steps: 0,
-            bonds: None,
-        };
-        let p = random_sample(&spec).unwrap();
-        assert_eq!(p.len(), 2000);
-        // Consecutive particles are neighbours: the median step through the arrays
-        // is a few diameters, where a random order's is the box's size (~15 mm).
-        let mut steps: Vec<Real> = p.position.windows(2).map(|w| (w[1] - w[0]).norm()).collect();
-        steps.sort_by(|a, b| a.partial_cmp(b).unwrap());
-        let median = steps[steps.len() / 2];
-        assert!(median < 3e-3, "median step {median} m");
-        // The same spheres as placed, ids in array order.
-        assert!(p.id.windows(2).all(|w| w[0] < w[1]));
-        let volume: Real = p.radius.iter().map(|r| r.powi(3)).sum();
-        assert!(volume > 0.0);
     }
 }
