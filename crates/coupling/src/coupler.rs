@@ -150,7 +150,9 @@ impl Coupler {
     /// Solid fraction `γ` of each covered cell (capped at 1), in the order of
     /// [`Coupler::cells`].
     pub fn solid_fractions(&self) -> impl Iterator<Item = f64> + '_ {
-        self.planes.iter().flat_map(|p| p.now.cover.iter().map(|c| c.0))
+        self.planes
+            .iter()
+            .flat_map(|p| p.now.cover.iter().map(|c| c.0))
     }
 
     /// The lattice position (node units) of an SI point.

@@ -59,13 +59,7 @@ impl Plane {
             if owner & SHARED == 0 {
                 add(owner, ex.map(|x| -x), gamma);
             } else {
-                let j = (owner & !SHARED) as usize;
-                let start = if j == 0 {
-                    0
-                } else {
-                    self.now.shared_end[j - 1] as usize
-                };
-                for &(q, share, gamma) in &self.now.shared[start..self.now.shared_end[j] as usize] {
+                for &(q, share, gamma) in self.now.shares((owner & !SHARED) as usize) {
                     add(q, ex.map(|x| x * -share), gamma);
                 }
             }

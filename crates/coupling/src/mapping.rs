@@ -106,6 +106,27 @@ pub(crate) struct Covering {
     pub(crate) shared_end: Vec<u32>,
 }
 
+impl Covering {
+    /// Empties it for a new map (`row_end` is rebuilt by the sort).
+    fn clear(&mut self) {
+        self.cover.clear();
+        self.shared.clear();
+        self.shared_end.clear();
+        self.pieces.clear();
+        self.row_cells.clear();
+    }
+
+    /// The shares `(piece, γ_i / Σ γ, γ_i)` of the `j`-th shared cell.
+    pub(crate) fn shares(&self, j: usize) -> &[(u32, f64, f64)] {
+        let from = if j == 0 {
+            0
+        } else {
+            self.shared_end[j - 1] as usize
+        };
+        &self.shared[from..self.shared_end[j] as usize]
+    }
+}
+
 /// What every plane's mapping shares.
 pub(crate) struct MapContext {
     pub(crate) dims: [i64; 3],
@@ -206,11 +227,7 @@ impl Plane {
             self.prev_weights.extend_from_slice(out.weights());
         }
         out.clear();
-        self.now.cover.clear();
-        self.now.shared.clear();
-        self.now.shared_end.clear();
-        self.now.pieces.clear();
-        self.now.row_cells.clear();
+        self.now.clear();
         (self.rows_sampled, self.rows_kept) = (0, 0);
         (self.runs_sampled, self.runs_kept) = (0, 0);
         for (slot, (&(_, k), s)) in self.bin.iter().zip(&self.slots).enumerate() {
@@ -381,18 +398,13 @@ impl Plane {
                 self.now.cover.push((gamma, renumber(owner)));
                 continue;
             }
-            let j = (owner & !SHARED) as usize;
-            let from = if j == 0 {
-                0
-            } else {
-                prev.shared_end[j - 1] as usize
-            };
             self.now.shared.extend(
-                prev.shared[from..prev.shared_end[j] as usize]
+                prev.shares((owner & !SHARED) as usize)
                     .iter()
                     .map(|&(q, share, g)| (renumber(q), share, g)),
             );
-            self.now.cover
+            self.now
+                .cover
                 .push((gamma, SHARED | self.now.shared_end.len() as u32));
             self.now.shared_end.push(self.now.shared.len() as u32);
         }
@@ -621,7 +633,8 @@ impl Plane {
                     cx.weighting.weight(gamma, cx.tau),
                     v.map(|x| x / sum),
                 );
-                self.now.cover
+                self.now
+                    .cover
                     .push((gamma, SHARED | self.now.shared_end.len() as u32));
                 self.now.shared_end.push(self.now.shared.len() as u32);
             }
@@ -648,13 +661,7 @@ impl Plane {
         if owner & SHARED == 0 {
             return self.velocity_at(owner, idx, gamma, point);
         }
-        let j = (owner & !SHARED) as usize;
-        let from = if j == 0 {
-            0
-        } else {
-            self.now.shared_end[j - 1] as usize
-        };
-        self.shared_velocity(&self.now.shared[from..self.now.shared_end[j] as usize], idx, point)
+        self.shared_velocity(self.now.shares((owner & !SHARED) as usize), idx, point)
     }
 
     /// The surface velocity of piece `q`'s sphere at node `idx`, a cell it covers by
