@@ -10,7 +10,9 @@
 //! `DIR/vars` (`-var` arguments for `benches/lammps/in.hertz`), then stop — the
 //! side-by-side run of `benches/lammps/run.sh`; `LBDEM_BENCH_SHUFFLE=1`: the spheres in
 //! a random order in memory (as a generator without spatial order would leave them),
-//! to measure what the memory order costs.
+//! to measure what the memory order costs; `LBDEM_BENCH_SORT=1`: the spheres renumbered
+//! in spatial order (`DemSystem::sort_spatially`) before bonding, as the sand-production
+//! case does after its compaction.
 
 use std::sync::Arc;
 use std::time::Instant;
@@ -83,6 +85,9 @@ fn packing(bonded: bool, pool: Arc<rayon::ThreadPool>) -> DemSystem {
     )
     .unwrap()
     .with_pool(pool);
+    if std::env::var("LBDEM_BENCH_SORT").is_ok() {
+        sys.sort_spatially();
+    }
     if bonded {
         sys.bond_touching(&BondParams::new(1e9, 2e7), 0.0);
     }

@@ -27,7 +27,7 @@ use crate::case::{
 use crate::driver::{RunStats, lattice_solver, write_fluid, write_fluid_in};
 use crate::engine::Engine;
 use crate::error::{CaseError, RunError};
-use crate::output::{OutputDir, ResultsFile, write_dem_records, write_dem_state};
+use crate::output::{OutputDir, ResultsFile, write_breaks, write_dem_records, write_dem_state};
 use crate::snapshots::{FluidFields, Recorder, SnapshotSection};
 use crate::units::Units;
 
@@ -1502,6 +1502,7 @@ impl Kind for SandProductionCase {
             substeps,
             initial_mass: 0.0,
             prepared: prepared.summary,
+            preparation_breaks: prepared.breaks,
             track: Track::default(),
             length: len,
             recorder: Recorder::new(&self.snapshots),
@@ -1652,6 +1653,8 @@ impl WallIndex {
 struct Prepared {
     system: DemSystem,
     summary: Map<String, Value>,
+    /// The bonds that broke in the preparation (its stages' DEM times).
+    breaks: Vec<dem::BreakRecord>,
 }
 
 impl SandProductionCase {
@@ -1755,6 +1758,11 @@ impl SandProductionCase {
                 continue;
             }
             if k == 1 {
+                // The compacted sample is renumbered in memory in spatial order (ids
+                // kept), so that the bonds made next, and the contacts, join particles
+                // near in the arrays: the generator placed them at random
+                // (docs/performance.md, "The particles' order in memory").
+                sys.sort_spatially();
                 if !bonded {
                     bonds = sys.bond_touching(&s.bonds.params(DEFAULT_BOND_MODULUS), gap);
                 }
@@ -1797,8 +1805,8 @@ impl SandProductionCase {
         dem::update_areas(&mut sys);
         let lost = sys.removed.len();
         sys.removed.clear();
-        let preparation_breaks = sys.breaks.len();
-        sys.breaks.clear();
+        let breaks = std::mem::take(&mut sys.breaks);
+        let preparation_breaks = breaks.len();
         if s.opens == HoleOpens::Bonded && sys.walls[OUTLET].hole.is_none() {
             // A resumed run skips the stages: its state comes from the checkpoint.
             sys.walls[OUTLET].hole = Some((hole_centre, r_hole));
@@ -1842,6 +1850,7 @@ impl SandProductionCase {
         Ok(Prepared {
             system: sys,
             summary: m,
+            breaks,
         })
     }
 }
@@ -1904,6 +1913,8 @@ struct SandModel {
     substeps: u32,
     initial_mass: f64,
     prepared: Map<String, Value>,
+    /// The preparation's broken-bond log (`/preparation_breaks`).
+    preparation_breaks: Vec<dem::BreakRecord>,
     track: Track,
     length: f64,
     /// The snapshots.
@@ -2343,17 +2354,20 @@ impl Model for SandModel {
             prepared,
             &self.recorder.state,
             self.structure_seconds,
+            &self.preparation_breaks,
         ))
     }
     fn restore_extra(&mut self, bytes: &[u8]) -> Result<(), RunError> {
-        let (track, initial_mass, substeps, prepared, recorder, seconds): (
+        let (track, initial_mass, substeps, prepared, recorder, seconds, breaks): (
             Track,
             f64,
             u32,
             String,
             crate::snapshots::RecorderState,
             f64,
+            Vec<dem::BreakRecord>,
         ) = crate::checkpoint::decode(bytes)?;
+        self.preparation_breaks = breaks;
         self.track = track;
         self.recorder.state = recorder;
         self.structure_seconds = seconds;
@@ -2379,6 +2393,7 @@ impl Model for SandModel {
     /// snapshot when one is due.
     fn snapshot(&mut self, results: &mut ResultsFile) -> Result<(), RunError> {
         write_dem_records(results, &self.sys.dem)?;
+        write_breaks(results, "preparation_breaks", &self.preparation_breaks)?;
         self.take_snapshot(results)
     }
 
@@ -2402,6 +2417,7 @@ impl Model for SandModel {
         )?;
         write_dem_state(results, "", &sys.dem)?;
         write_dem_records(results, &sys.dem)?;
+        write_breaks(results, "preparation_breaks", &self.preparation_breaks)?;
         write_spheres_csv(&out.file("spheres.csv"), &sys.dem)?;
         let (mass, count) = self.produced();
         let remaining: f64 = sys.dem.particles.mass.iter().sum();

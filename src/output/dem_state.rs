@@ -141,7 +141,16 @@ pub(crate) fn write_dem_records(results: &ResultsFile, sys: &DemSystem) -> Resul
             Column::F64("velocity", &vel, 3),
         ],
     )?;
-    let b = &sys.breaks;
+    write_breaks(results, "breaks", &sys.breaks)
+}
+
+/// A broken-bond log as the group `name`: `{i, j, time_s, position (n, 3), shear (u8:
+/// 1 shear, 0 tension), normal_force, shear_force}`, replaced whole.
+pub(crate) fn write_breaks(
+    results: &ResultsFile,
+    name: &str,
+    b: &[dem::BreakRecord],
+) -> Result<(), RunError> {
     let (bi, bj): (Vec<u64>, Vec<u64>) = b.iter().map(|x| (x.i, x.j)).unzip();
     let bt: Vec<f64> = b.iter().map(|x| x.time).collect();
     let bp: Vec<f64> = b
@@ -155,7 +164,7 @@ pub(crate) fn write_dem_records(results: &ResultsFile, sys: &DemSystem) -> Resul
     let bn: Vec<f64> = b.iter().map(|x| x.normal_force).collect();
     let bs: Vec<f64> = b.iter().map(|x| x.shear_force).collect();
     results.write_columns(
-        "breaks",
+        name,
         &[
             Column::U64("i", &bi),
             Column::U64("j", &bj),

@@ -29,7 +29,7 @@ use serde_json::{Map, Value};
 
 use crate::error::RunError;
 
-pub(crate) use dem_state::{write_dem_records, write_dem_state};
+pub(crate) use dem_state::{write_breaks, write_dem_records, write_dem_state};
 
 /// Name of the copy of the case file in the output directory.
 pub const CASE_FILE: &str = "case.toml";

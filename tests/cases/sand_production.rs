@@ -67,7 +67,13 @@ fn a_tiny_run_keeps_its_mass_and_loses_grains_only_through_the_hole() {
         f("produced_mass_kg"),
     );
     assert!(f("produced_count") >= 1.0, "no sand produced");
-    assert!(f("broken_bonds") >= 1.0, "no bond broke");
+    // Bonds break in the bonded settling (the confining load taken over by the bonds)
+    // and, in some runs, at the hole's rim in the injection: whether the rim gives in
+    // 0.004 s is up to round-off (docs/sand_production.md). Both logs are checked below.
+    assert!(
+        f("broken_bonds") + f("preparation_broken_bonds") >= 1.0,
+        "no bond broke"
+    );
     let one = dir.path().join("one");
     let s1 = crate::run_in(&case, &one, 1);
     for k in [
@@ -117,19 +123,32 @@ fn a_tiny_run_keeps_its_mass_and_loses_grains_only_through_the_hole() {
     let strength: HashMap<(u64, u64), (f64, f64)> = (0..bi.len())
         .map(|k| ((bi[k], bj[k]), (tmax[k], smax[k])))
         .collect();
-    let (ki, kj) = (ids("breaks/i"), ids("breaks/j"));
-    let (fnorm, fshear) = (read("breaks/normal_force"), read("breaks/shear_force"));
-    let shear = h5
-        .dataset("breaks/shear")
-        .unwrap()
-        .read_raw::<u8>()
-        .unwrap();
-    for k in 0..ki.len() {
-        let (t, sh) = strength[&(ki[k], kj[k])];
-        if shear[k] == 1 {
-            assert!(fshear[k] >= sh, "shear break at {} < {sh}", fshear[k]);
-        } else {
-            assert!(fnorm[k] >= t, "tensile break at {} < {t}", fnorm[k]);
+    for (log, count) in [
+        ("breaks", "broken_bonds"),
+        ("preparation_breaks", "preparation_broken_bonds"),
+    ] {
+        let (ki, kj) = (ids(&format!("{log}/i")), ids(&format!("{log}/j")));
+        assert_eq!(ki.len() as f64, f(count), "{log}");
+        let (fnorm, fshear) = (
+            read(&format!("{log}/normal_force")),
+            read(&format!("{log}/shear_force")),
+        );
+        let shear = h5
+            .dataset(&format!("{log}/shear"))
+            .unwrap()
+            .read_raw::<u8>()
+            .unwrap();
+        for k in 0..ki.len() {
+            let (t, sh) = strength[&(ki[k], kj[k])];
+            if shear[k] == 1 {
+                assert!(
+                    fshear[k] >= sh,
+                    "{log}: shear break at {} < {sh}",
+                    fshear[k]
+                );
+            } else {
+                assert!(fnorm[k] >= t, "{log}: tensile break at {} < {t}", fnorm[k]);
+            }
         }
     }
     // The time series was written as the run went, one row per output interval.

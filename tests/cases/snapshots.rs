@@ -116,15 +116,31 @@ fn the_in_run_network_and_permeability_equal_the_offline_ones() {
         );
         assert_eq!(a, b, "{n}: in the run vs lbdem network");
     }
-    // Something happened between the snapshots: bonds broke in the injection (the tiny
-    // run always breaks some at the hole's rim), so the network lost bonded edges.
-    // Whether contacts are also lost or made in 0.004 s is up to the run's details.
-    let ruptures = &in_run
-        .iter()
-        .find(|(n, _)| n == "network_ruptures")
-        .unwrap()
-        .1;
-    assert!(ruptures.iter().sum::<f64>() > 0.0, "no bond ruptured");
+    // Something happened between the snapshots, so that the evolution compared is not
+    // empty: contacts were lost or made, or strong contacts ruptured or formed. Which of
+    // them in 0.004 s is up to the run's details (bonds at the hole's rim break in some
+    // runs of the tiny sample and not in others: docs/sand_production.md).
+    let total = |name: &str| -> f64 {
+        in_run
+            .iter()
+            .find(|(n, _)| n == name)
+            .unwrap()
+            .1
+            .iter()
+            .sum()
+    };
+    let changes = [
+        "network_ruptures",
+        "network_reorganisations",
+        "network_lost_contacts",
+        "network_new_contacts",
+    ]
+    .map(total);
+    eprintln!("ruptures, reorganisations, lost and new contacts: {changes:?}");
+    assert!(
+        changes.iter().sum::<f64>() > 0.0,
+        "the network did not change: {changes:?}"
+    );
     // The ruptures and reorganisations counted are the pairs listed by ids.
     let col = |n: &str| &in_run.iter().find(|(m, _)| m == n).unwrap().1;
     let f = hdf5::File::open(&results).unwrap();

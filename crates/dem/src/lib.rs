@@ -15,6 +15,7 @@ mod id_map;
 mod integrate;
 mod material;
 mod neighbor;
+mod order;
 mod outlet;
 mod packing;
 mod particles;

@@ -213,6 +213,40 @@ impl Particles {
         }
     }
 
+    /// Reorders the particles so that the one at index `k` is the one that was at
+    /// `order[k]` (ids travel with their particles).
+    ///
+    /// # Panics
+    /// If `order` is not a permutation of `0..len`.
+    pub fn permute(&mut self, order: &[usize]) {
+        let n = self.len();
+        let mut seen = vec![false; n];
+        assert!(
+            order.len() == n
+                && order
+                    .iter()
+                    .all(|&i| i < n && !std::mem::replace(&mut seen[i], true)),
+            "not a permutation of the {n} particles"
+        );
+        fn take<T: Copy>(v: &mut Vec<T>, order: &[usize]) {
+            *v = order.iter().map(|&i| v[i]).collect();
+        }
+        take(&mut self.id, order);
+        take(&mut self.position, order);
+        take(&mut self.velocity, order);
+        take(&mut self.angular_velocity, order);
+        take(&mut self.radius, order);
+        take(&mut self.mass, order);
+        take(&mut self.inertia, order);
+        take(&mut self.material, order);
+        take(&mut self.force, order);
+        take(&mut self.torque, order);
+        take(&mut self.external_force, order);
+        take(&mut self.external_torque, order);
+        take(&mut self.fixed, order);
+        self.index = self.id.iter().enumerate().map(|(i, &id)| (id, i)).collect();
+    }
+
     /// The smallest Rayleigh time step of the particles (s), `materials` indexed by
     /// each particle's material.
     pub fn rayleigh_time_step(&self, materials: &[crate::material::Material]) -> Real {
