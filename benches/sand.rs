@@ -18,7 +18,9 @@
 //!
 //! Environment: `LBDEM_BENCH_REPS=5`, `LBDEM_BENCH_STEPS=5`, `LBDEM_BENCH_THREADS=2`,
 //! `LBDEM_BENCH_CASE` (another case file of kind `sand_production`),
-//! `LBDEM_BENCH_PERMEABILITY=0` to leave out the sample's permeability solve.
+//! `LBDEM_BENCH_PERMEABILITY=0` to leave out the sample's permeability solve. The DEM
+//! sub-steps are also timed with the grains' storage shuffled (the order the generator
+//! leaves them in before the case sorts them), in the same run.
 
 use std::time::Instant;
 
@@ -169,6 +171,38 @@ fn main() {
         "whole coupled step      {:9.2} ms  ratio to plain {:.2} (goal ≤ 2; CoupledSystem::step)",
         1e3 * tw,
         tw / tp
+    );
+
+    // The DEM sub-steps with the grains in a random order in memory, as the generator
+    // placed them (the case sorts them before bonding: `DemSystem::sort_spatially`),
+    // in the same run: what the sort saves. Then sorted again, the coverings forgotten.
+    let n = sys.dem.particles.len();
+    let mut order: Vec<usize> = (0..n).collect();
+    let mut seed = 0x2545_f491_4f6c_dd1du64;
+    for a in (1..n).rev() {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        order.swap(a, (seed % (a as u64 + 1)) as usize);
+    }
+    sys.dem.reorder(&order);
+    let shuffled: Vec<f64> = (0..reps)
+        .map(|_| {
+            let a = Instant::now();
+            for _ in 0..steps {
+                sys.dem.run(substeps as u64);
+            }
+            a.elapsed().as_secs_f64() / steps as f64
+        })
+        .collect();
+    sys.dem.sort_spatially();
+    sys.coupler.forget_coverings();
+    let tu = median(shuffled);
+    println!(
+        "DEM, grains unsorted    {:9.2} ms  (random order in memory; sorted {:.2} ms, {:.2}× faster)",
+        1e3 * tu,
+        1e3 * td,
+        tu / td
     );
 
     // What a snapshot adds.

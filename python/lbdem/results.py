@@ -155,6 +155,12 @@ class Results:
         ``shear`` (1 shear, 0 tension), ``normal_force``, ``shear_force`` N."""
         return self._group("breaks")
 
+    def preparation_breaks(self) -> Dict[str, np.ndarray]:
+        """``sand_production``: the bonds that broke while the sample was prepared (the
+        bonded settling), the same columns as :meth:`breaks`, at the preparation's DEM
+        times; ``summary["preparation_broken_bonds"]`` rows."""
+        return self._group("preparation_breaks")
+
     def snapshots(self) -> List[str]:
         """Names of the snapshots in time order (``dem`` and ``sand_production`` runs)."""
         with self._open() as f:

@@ -217,6 +217,11 @@ def test_sand_production_runs_steps_and_plots(tmp_path):
     ts = res.timeseries(as_frame=False)
     assert ts["produced_mass_kg"][-1] == res.summary["produced_mass_kg"]
     assert set(res.produced()) >= {"id", "time_s", "mass_kg", "radius_m", "position", "velocity"}
+    # The broken-bond logs of the injection and of the preparation, as the summary counts.
+    assert len(res.breaks()["i"]) == res.summary["broken_bonds"]
+    prep = res.preparation_breaks()
+    assert len(prep["i"]) == res.summary["preparation_broken_bonds"] > 0
+    assert set(prep) == set(res.breaks())
     # The network and the sample's permeability at the snapshots, on their own times.
     net = res.network(as_frame=False)
     snaps = res.snapshots()

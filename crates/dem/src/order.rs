@@ -49,7 +49,18 @@ impl DemSystem {
         if order.iter().enumerate().all(|(k, &i)| k == i) {
             return;
         }
-        self.particles.permute(&order);
+        self.reorder(&order);
+    }
+
+    /// Reorders the particles in memory, the one at index `k` being the one that was at
+    /// `order[k]`, with their per-particle wall rows ([`DemSystem::sort_spatially`]; a
+    /// benchmark measures a random order with it). Ids and everything kept by them are
+    /// unchanged; the neighbour list is rebuilt at the next step.
+    ///
+    /// # Panics
+    /// If `order` is not a permutation of the particles' indices.
+    pub fn reorder(&mut self, order: &[usize]) {
+        self.particles.permute(order);
         let nw = self.walls.len().max(1);
         /// Rows of `w` values per particle, reordered with the particles.
         fn rows<T: Copy>(v: &mut Vec<T>, order: &[usize], w: usize) {
@@ -60,10 +71,10 @@ impl DemSystem {
                     .collect();
             }
         }
-        rows(&mut self.wall_springs, &order, nw);
-        rows(&mut self.wall_out, &order, nw);
-        rows(&mut self.wall_touch, &order, 1);
-        rows(&mut self.wall_near, &order, 1);
+        rows(&mut self.wall_springs, order, nw);
+        rows(&mut self.wall_out, order, nw);
+        rows(&mut self.wall_touch, order, 1);
+        rows(&mut self.wall_near, order, 1);
         self.dirty = true;
     }
 }
