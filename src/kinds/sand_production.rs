@@ -1939,6 +1939,14 @@ const STRUCTURE_TAU: f64 = 1.0;
 pub const STRUCTURES_DIR: &str = "structures";
 
 impl SandModel {
+    /// The logs, replaced whole: the produced grains and the injection's broken bonds
+    /// (`/removed`, `/breaks`), and the preparation's broken bonds
+    /// (`/preparation_breaks`).
+    fn write_logs(&self, results: &ResultsFile) -> Result<(), RunError> {
+        write_dem_records(results, &self.sys.dem)?;
+        write_breaks(results, "preparation_breaks", &self.preparation_breaks)
+    }
+
     /// Lattice steps between snapshots: `snapshots.interval` in whole output intervals.
     fn snapshot_steps(&self) -> u64 {
         let (_, check) = self.case.run.steps(self.setup.units.dt);
@@ -2392,8 +2400,7 @@ impl Model for SandModel {
     /// The logs of produced grains and broken bonds, rewritten at every row, and a
     /// snapshot when one is due.
     fn snapshot(&mut self, results: &mut ResultsFile) -> Result<(), RunError> {
-        write_dem_records(results, &self.sys.dem)?;
-        write_breaks(results, "preparation_breaks", &self.preparation_breaks)?;
+        self.write_logs(results)?;
         self.take_snapshot(results)
     }
 
@@ -2416,8 +2423,7 @@ impl Model for SandModel {
             &sys.coupler.solid_fraction_field(),
         )?;
         write_dem_state(results, "", &sys.dem)?;
-        write_dem_records(results, &sys.dem)?;
-        write_breaks(results, "preparation_breaks", &self.preparation_breaks)?;
+        self.write_logs(results)?;
         write_spheres_csv(&out.file("spheres.csv"), &sys.dem)?;
         let (mass, count) = self.produced();
         let remaining: f64 = sys.dem.particles.mass.iter().sum();

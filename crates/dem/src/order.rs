@@ -62,14 +62,14 @@ impl DemSystem {
     pub fn reorder(&mut self, order: &[usize]) {
         self.particles.permute(order);
         let nw = self.walls.len().max(1);
-        /// Rows of `w` values per particle, reordered with the particles.
+        /// Rows of `w` values per particle (sized so by construction and at every
+        /// rebuild, as `remove_through_holes` assumes too), reordered with the particles.
         fn rows<T: Copy>(v: &mut Vec<T>, order: &[usize], w: usize) {
-            if v.len() == order.len() * w {
-                *v = order
-                    .iter()
-                    .flat_map(|&i| v[i * w..(i + 1) * w].iter().copied())
-                    .collect();
-            }
+            debug_assert_eq!(v.len(), order.len() * w);
+            *v = order
+                .iter()
+                .flat_map(|&i| v[i * w..(i + 1) * w].iter().copied())
+                .collect();
         }
         rows(&mut self.wall_springs, order, nw);
         rows(&mut self.wall_out, order, nw);
