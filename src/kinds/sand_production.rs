@@ -1403,6 +1403,22 @@ impl Kind for SandProductionCase {
             None => CoupledSystem::substeps_for(s.units.dt, limit, 1.0),
         };
         let dem_dt = s.units.dt / substeps as f64;
+        // The check refused sub-steps above its estimate of the bonds' critical step;
+        // the bonds made are the measure.
+        let bond_critical = dem.bond_critical_step();
+        if !held && dem_dt > bond_critical {
+            return Err(RunError::Unstable {
+                step: 0,
+                what: format!(
+                    "a DEM step of {dem_dt:.3e} s, above the bonded sample's critical step {bond_critical:.3e} s"
+                ),
+                place: format!("coupling.substeps = {substeps}"),
+                hint: format!(
+                    "use at least {} sub-steps or leave coupling.substeps out",
+                    CoupledSystem::substeps_for(s.units.dt, bond_critical, 1.0)
+                ),
+            });
+        }
         dem.params.dt = dem_dt;
         dem.params.gravity = Vec3::new(0.0, 0.0, -9.81);
         dem.params.fluid_density = self.fluid.density;

@@ -14,6 +14,7 @@ mod fragments;
 mod id_map;
 mod integrate;
 mod material;
+mod modes;
 mod neighbor;
 mod order;
 mod outlet;
@@ -32,6 +33,7 @@ pub use error::DemError;
 pub use forces::{ContactRecord, Touching};
 pub use fragments::Fragments;
 pub use material::{Material, PairParams, rayleigh_time_step, restitution_damping};
+pub use modes::RITZ_MARGIN;
 pub use neighbor::NeighborList;
 pub use packing::{
     Compaction, Confinement, Packing, PackingSpec, RadiusDistribution, box_porosity, box_volume,

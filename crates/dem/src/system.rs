@@ -206,12 +206,66 @@ impl DemSystem {
     }
 
     /// The critical step of the intact bonds (s): `2 (√(1 + ζ²) − ζ) / ω` with `ω²`
-    /// bounded by Gershgorin's theorem over the bonds' lone-pair modes
-    /// ([`crate::bond::bond_modes`]: `ω² ≤ max_i Σ_{bonds of i} λ_b`, an upper bound on
-    /// the bonded system's highest frequency, exact for a lone pair) and `ζ` the largest
-    /// damping ratio of a bond's mode. Infinite without bonds. Contacts are left to the
-    /// Rayleigh step.
+    /// Gershgorin's bound over the bonds' lone-pair modes
+    /// ([`DemSystem::bond_gershgorin_bound`]) and `ζ` the largest damping ratio of a
+    /// bond's lone-pair mode — and never above the critical step of the bonded system's
+    /// highest mode ([`DemSystem::bond_network_critical_step`]). The bound overestimates
+    /// ω² by 2–2.5× on packings and the lone ζ underestimates the highest mode's damping
+    /// by half, so the two nearly cancel: on the sand samples the rule's step is 0.93× the
+    /// highest mode's (docs/dem.md, "The bonds' time step"). Infinite without bonds.
+    /// Contacts are left to the Rayleigh step.
     pub fn bond_critical_step(&self) -> Real {
+        let (bound, zeta) = self.bond_gershgorin_bound();
+        if bound == 0.0 {
+            return Real::INFINITY;
+        }
+        let rule = crate::bond::critical_step(bound, zeta);
+        // The network's own step is computed only where it could bind: it is at least
+        // `2 (√(1 + ζ_n²) − ζ_n) / √bound`, ζ_n its damping ratio at the bound.
+        let per_k = self.bond_damping_per_stiffness();
+        let floor = crate::bond::critical_step(bound, 0.5 * per_k * bound.sqrt());
+        if floor >= rule {
+            return rule;
+        }
+        rule.min(self.bond_network_critical_step())
+    }
+
+    /// The critical step of the bonded system's highest mode (s): `ω²` the largest
+    /// eigenvalue of the bonds' mass-scaled stiffness ([`DemSystem::bond_highest_mode`],
+    /// raised by [`crate::RITZ_MARGIN`], no more than Gershgorin's bound) and `ζ` the
+    /// damping ratio that mode has at most ([`DemSystem::bond_damping_per_stiffness`]).
+    /// Validated on a bonded packing: stable just below it, unstable just above, damped
+    /// and undamped. Infinite without bonds.
+    pub fn bond_network_critical_step(&self) -> Real {
+        let (bound, _) = self.bond_gershgorin_bound();
+        if bound == 0.0 {
+            return Real::INFINITY;
+        }
+        let omega2 = ((1.0 + crate::modes::RITZ_MARGIN) * self.bond_highest_mode()).min(bound);
+        let zeta = 0.5 * self.bond_damping_per_stiffness() * omega2.sqrt();
+        crate::bond::critical_step(omega2, zeta)
+    }
+
+    /// The largest `c / k` of the intact bonds' springs (s): a mode of frequency ω
+    /// whose energy is in springs with this ratio or less has a damping ratio of at most
+    /// `½ (c/k) ω` (its dissipation `Σ c (g·φ)² ≤ (c/k)_max Σ k (g·φ)² = (c/k)_max ω²`
+    /// for the mass-normalised mode φ) — exact for a lone pair's stiffest mode. Stiff
+    /// modes are damped more: a packing's highest mode about twice as much as a lone
+    /// pair's (docs/dem.md, "The bonds' time step").
+    pub fn bond_damping_per_stiffness(&self) -> Real {
+        self.bonds
+            .iter()
+            .filter(|b| b.intact)
+            .flat_map(|b| [(b.normal_damping, b.kn), (b.shear_damping, b.ks)])
+            .filter(|&(_, k)| k > 0.0)
+            .fold(0.0, |m, (c, k)| m.max(c / k))
+    }
+
+    /// Gershgorin's bound on the bonded system's highest `ω²` over the bonds' lone-pair
+    /// modes ([`crate::bond::bond_modes`]: `ω² ≤ max_i Σ_{bonds of i} λ_b`, exact for a
+    /// lone pair) and the largest damping ratio of a bond's mode: `(0, 0)` without
+    /// bonds.
+    pub fn bond_gershgorin_bound(&self) -> (Real, Real) {
         let p = &self.particles;
         let mobility = |i: usize| {
             if p.fixed[i] {
@@ -235,7 +289,7 @@ impl DemSystem {
                 zeta = zeta.max(z);
             }
         }
-        crate::bond::critical_step(load.into_iter().fold(0.0, Real::max), zeta)
+        (load.into_iter().fold(0.0, Real::max), zeta)
     }
 
     /// The step the bonds allow (s): [`crate::bond::BOND_STEP_SAFETY`] ×

@@ -363,6 +363,18 @@ fn bonded_pair_amplitude(e: Real, fraction: Real, steps: usize) -> Real {
     let zeta = beta * 3.5f64.sqrt();
     let by_hand = 2.0 * ((1.0 + zeta * zeta).sqrt() - zeta) / w2.sqrt();
     let critical = sys.bond_critical_step();
+    // Lanczos finds the lone pair's stiffest mode exactly, and the network's critical
+    // step of a lone pair is the pair's.
+    let lanczos = sys.bond_highest_mode();
+    assert!(
+        (lanczos / w2 - 1.0).abs() < 1e-9,
+        "Lanczos's highest mode {lanczos:e} against {w2:e} by hand"
+    );
+    let network = sys.bond_network_critical_step();
+    assert!(
+        (network / by_hand - 1.0).abs() < 1e-9,
+        "the network's critical step {network:e} s against {by_hand:e} s by hand"
+    );
     assert!(
         (critical / by_hand - 1.0).abs() < 1e-12,
         "critical step {critical:e} s against {by_hand:e} s by hand"
@@ -405,6 +417,142 @@ fn a_bonded_pair_is_stable_just_below_its_critical_step_and_unstable_just_above(
             "e = {e}: stable above the critical step ({above})"
         );
     }
+}
+
+/// The generator's spec for `count` grains of 0.45–0.55 mm in a loose cube of `side`,
+/// compacted isotropically to 0.1 MPa and bonded with `bonds`.
+fn cube_packing(
+    count: usize,
+    side: Real,
+    e: Real,
+    seed: u64,
+    bonds: BondParams,
+) -> dem::PackingSpec {
+    use dem::{Confinement, PackingSpec, RadiusDistribution};
+    PackingSpec {
+        count,
+        radii: RadiusDistribution::Uniform {
+            min: 4.5e-4,
+            max: 5.5e-4,
+        },
+        box_size: Vec3::new(side, side, side),
+        origin: Vec3::zeros(),
+        hole: None,
+        material: material(1e8, 0.3, 2650.0, e, 0.45),
+        seed,
+        stress: 1e5,
+        confinement: Confinement::Isotropic,
+        stress_tolerance: 0.01,
+        volume_tolerance: 1e-5,
+        kinetic_tolerance: 1e-3,
+        dt_fraction: 0.2,
+        max_steps: 100_000,
+        bonds: Some((bonds, 1e-6)),
+    }
+}
+
+/// A bonded random packing (the generator's, compacted to 0.1 MPa, then bonded where
+/// its grains lie and without walls, so that only the bonds hold it), set vibrating at
+/// random: the largest kinetic energy over `steps` at `fraction` of its highest mode's
+/// critical step, over the energy it starts with, or infinity once that passes 10⁶;
+/// with the highest ω² and Gershgorin's bound.
+fn bonded_packing_growth(e: Real, fraction: Real, steps: usize) -> (Real, Real, Real) {
+    let spec = cube_packing(150, 7e-3, e, 11, BondParams::new(1e30, 1e9));
+    let packed = dem::generate_packing(&spec, None).unwrap().system;
+    // Lanczos's largest Ritz value has converged at the default number of steps.
+    let (at, long) = (
+        packed.bond_highest_mode(),
+        packed.bond_highest_mode_with(600),
+    );
+    assert!(
+        at <= long * (1.0 + 1e-12) && (1.0 - at / long) < 1e-4,
+        "the highest mode {at:e} at the default steps against {long:e} at 600"
+    );
+    // The compacted grains, bonded where they lie and without walls: only the
+    // vibration set below moves them (the packing's own bonds were made before the
+    // walls squeezed the sample further, and would give that energy back).
+    let mut sys = DemSystem::new(
+        packed.particles.clone(),
+        vec![spec.material],
+        vec![],
+        DemParams {
+            dt: packed.params.dt,
+            gravity: Vec3::zeros(),
+            local_damping: 0.0,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let made = sys.bond_touching(&spec.bonds.unwrap().0, 1e-6);
+    assert_eq!(made, packed.bonds.iter().filter(|b| b.intact).count());
+    let (bound, _) = sys.bond_gershgorin_bound();
+    let highest = sys.bond_highest_mode();
+    let critical = sys.bond_network_critical_step();
+    // The step rule's critical step is the network's or below (undamped, Gershgorin's
+    // overestimate makes it 0.66× the network's here; damped, 0.90×).
+    let rule = sys.bond_critical_step();
+    assert!(
+        rule <= critical,
+        "the rule's critical step {rule:e} s against the network's {critical:e} s"
+    );
+    eprintln!(
+        "e = {e}: the rule's critical step {:.3} × the network's",
+        rule / critical
+    );
+    sys.params.dt = fraction * critical;
+    let mut seed = 99u64;
+    let mut rnd = || {
+        seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (seed >> 11) as Real / (1u64 << 53) as Real - 0.5
+    };
+    let n = sys.particles.len();
+    for i in 0..n {
+        sys.particles.velocity[i] = Vec3::new(rnd(), rnd(), rnd()) * 1e-4;
+        sys.particles.angular_velocity[i] = Vec3::new(rnd(), rnd(), rnd()) * 0.2;
+    }
+    let start = sys.particles.kinetic_energy();
+    let mut most: Real = 0.0;
+    for _ in 0..steps {
+        sys.step();
+        let k = sys.particles.kinetic_energy() / start;
+        if !(k < 1e6) {
+            return (Real::INFINITY, highest, bound);
+        }
+        most = most.max(k);
+    }
+    (most, highest, bound)
+}
+
+#[test]
+fn a_bonded_packing_is_stable_just_below_its_highest_modes_critical_step_and_unstable_above() {
+    let (below, highest, bound) = bonded_packing_growth(1.0, 0.97, 3000);
+    let (above, ..) = bonded_packing_growth(1.0, 1.05, 3000);
+    let (damped, ..) = bonded_packing_growth(0.5, 0.97, 3000);
+    let (damped_above, ..) = bonded_packing_growth(0.5, 1.1, 3000);
+    eprintln!(
+        "highest ω² {highest:.4e} (Gershgorin's bound {bound:.4e}, {:.2}×): kinetic energy \
+         at most {below:.3}× at 0.97 × the critical step, {above:.3e}× at 1.05 ×; damped: at 0.97 × {damped:.3}×, at 1.1 × {damped_above:.3e}×",
+        bound / highest
+    );
+    assert!(
+        highest < bound,
+        "the bound {bound} is below the mode {highest}"
+    );
+    assert!(below < 10.0, "unstable below the critical step ({below})");
+    assert!(
+        damped < 10.0,
+        "damped: unstable below the critical step ({damped})"
+    );
+    assert!(
+        above.is_infinite(),
+        "stable above the critical step ({above})"
+    );
+    assert!(
+        damped_above.is_infinite(),
+        "damped: stable at 1.1 × the critical step ({damped_above})"
+    );
 }
 
 #[test]
@@ -648,27 +796,8 @@ fn results_are_bitwise_identical_on_one_and_two_threads() {
 
 #[test]
 fn a_packing_is_compacted_to_the_target_stress_and_bonded() {
-    use dem::{Confinement, PackingSpec, RadiusDistribution, generate_packing};
-    let spec = PackingSpec {
-        count: 400,
-        radii: RadiusDistribution::Uniform {
-            min: 4.5e-4,
-            max: 5.5e-4,
-        },
-        box_size: Vec3::new(9e-3, 9e-3, 9e-3),
-        origin: Vec3::zeros(),
-        hole: None,
-        material: material(1e8, 0.3, 2650.0, 0.3, 0.45),
-        seed: 7,
-        stress: 1e5,
-        confinement: Confinement::Isotropic,
-        stress_tolerance: 0.01,
-        volume_tolerance: 1e-5,
-        kinetic_tolerance: 1e-3,
-        dt_fraction: 0.2,
-        max_steps: 100_000,
-        bonds: Some((BondParams::new(1e6, 1e8), 1e-6)),
-    };
+    use dem::generate_packing;
+    let spec = cube_packing(400, 9e-3, 0.3, 7, BondParams::new(1e6, 1e8));
     let t0 = std::time::Instant::now();
     let p = generate_packing(&spec, None).unwrap();
     eprintln!(
