@@ -2145,22 +2145,34 @@ impl SandModel {
         j * un.rho * un.dx * un.dx * un.dx / un.dt
     }
 
-    /// The largest lattice Mach number of the pore fluid: the nodes less than half
-    /// covered by grains. A covered node moves with its grain, whose speed the coupling
-    /// bounds by `coupling.max_displacement` instead.
-    fn pore_mach(&self) -> f64 {
+    /// The largest lattice Mach number of the pore fluid, and its node: the nodes less
+    /// than half covered by grains. A covered node moves with its grain, whose speed the
+    /// coupling bounds by `coupling.max_displacement` instead.
+    fn fastest_pore_node(&self) -> (f64, usize) {
         let gamma = self.sys.coupler.solid_fraction_field();
         let solver = &self.sys.lbm;
         let g = solver.geometry();
-        let mut max = 0.0f64;
+        let (mut max, mut at) = (0.0f64, 0);
         for (i, &c) in gamma.iter().enumerate() {
             if c < 0.5 && g.is_fluid(i) {
                 let (_, u) = solver.moments(i);
                 let v = u[0] * u[0] + u[1] * u[1] + u[2] * u[2];
-                max = max.max(v);
+                if v > max {
+                    (max, at) = (v, i);
+                }
             }
         }
-        (3.0 * max).sqrt()
+        ((3.0 * max).sqrt(), at)
+    }
+
+    /// The fastest grain: its id, speed (m/s) and the lattice Mach number of that speed.
+    fn fastest_grain(&self) -> Option<(u64, f64, f64)> {
+        let p = &self.sys.dem.particles;
+        let u = &self.setup.units;
+        (0..p.len())
+            .map(|i| (p.id[i], p.velocity[i].norm()))
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+            .map(|(id, v)| (id, v, v * u.dt / u.dx * 3f64.sqrt()))
     }
 
     /// Porosity of the sample region (upstream face to outlet plane).
@@ -2206,7 +2218,7 @@ impl Model for SandModel {
         Some(&self.setup.units)
     }
     /// The driver checks for a non-finite state; the Mach guard is the kind's own, on the
-    /// pore fluid only ([`SandModel::pore_mach`]).
+    /// pore fluid only ([`SandModel::fastest_pore_node`]).
     fn guards(&self) -> Guards {
         Guards {
             max_mach: f64::INFINITY,
@@ -2235,16 +2247,18 @@ impl Model for SandModel {
         let porosity = self.porosity(x_up);
         let (dp, k) = self.darcy(x_up);
         let flux_out = self.plane_flux(self.setup.dims[0] - 2);
-        let mach = self.pore_mach();
+        let (mach, node) = self.fastest_pore_node();
         if mach > self.case.lattice.max_mach {
+            let [nx, ny, _] = self.setup.dims;
+            let (x, y, z) = (node % nx, node / nx % ny, node / (nx * ny));
             return Err(RunError::Unstable {
                 step: self.sys.lbm.time_step(),
                 what: format!(
                     "the pore fluid's lattice Mach number {mach:.3} exceeded lattice.max_mach = {}",
                     self.case.lattice.max_mach
                 ),
-                place: "the fastest pore node".into(),
-                hint: "lower injection.rate (or give a smaller lattice.tau)".into(),
+                place: format!("pore node ({x}, {y}, {z})"),
+                hint: mach_hint(mach, self.fastest_grain()),
             });
         }
         let run = &self.case.run;
@@ -2609,5 +2623,37 @@ impl SandModel {
             );
         }
         Ok(m)
+    }
+}
+
+/// What to change when the pore fluid outran the lattice: the rate, unless a grain
+/// moving at lattice Mach `mach / 2` or faster drove it (`grain`: its id, speed in m/s
+/// and lattice Mach number) — then the sample gave way at the hole, which the rate does
+/// not decide (docs/sand_production.md, "The paper's trends at a small size").
+fn mach_hint(mach: f64, grain: Option<(u64, f64, f64)>) -> String {
+    match grain {
+        Some((id, v, m)) if m >= 0.5 * mach => format!(
+            "grain {id} moved at {v:.3} m/s (lattice Mach {m:.3}) and drove the fluid: the sample gave way at the hole — a stronger cement (bonds.tensile_strength), outlet.opens = \"bonded\" (the hole opened in the damped preparation) or a finer lattice.dx (at τ's floor a speed's Mach number scales with Δx)"
+        ),
+        _ => "lower injection.rate (or give a smaller lattice.tau)".into(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::mach_hint;
+
+    #[test]
+    fn the_mach_guard_names_a_bursting_grain_and_otherwise_the_rate() {
+        let burst = mach_hint(0.42, Some((62, 1.3, 0.4)));
+        assert!(
+            burst.contains("grain 62") && burst.contains("bonds.tensile_strength"),
+            "{burst}"
+        );
+        assert!(!burst.contains("injection.rate"), "{burst}");
+        for calm in [Some((3, 0.01, 0.003)), None] {
+            let h = mach_hint(0.42, calm);
+            assert!(h.contains("lower injection.rate"), "{h}");
+        }
     }
 }
