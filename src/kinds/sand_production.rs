@@ -1393,7 +1393,8 @@ impl Kind for SandProductionCase {
         let dx = self.lattice.dx;
         let (len, w) = (self.domain.length, self.domain.width);
         // The DEM step: the lattice step over sub-steps, no more than the bonds allow.
-        let bond_dt = dem.bond_time_step();
+        let bond_critical = dem.bond_critical_step();
+        let bond_dt = dem::BOND_STEP_SAFETY * bond_critical;
         let limit = (self.confinement.dt_fraction * s.rayleigh_dt).min(bond_dt);
         // Held grains do not move: one DEM step per lattice step, the walls fixed.
         let held = self.run.hold_grains;
@@ -1405,7 +1406,6 @@ impl Kind for SandProductionCase {
         let dem_dt = s.units.dt / substeps as f64;
         // The check refused sub-steps above its estimate of the bonds' critical step;
         // the bonds made are the measure.
-        let bond_critical = dem.bond_critical_step();
         if !held && dem_dt > bond_critical {
             return Err(RunError::Unstable {
                 step: 0,

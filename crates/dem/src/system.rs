@@ -227,7 +227,7 @@ impl DemSystem {
         if floor >= rule {
             return rule;
         }
-        rule.min(self.bond_network_critical_step())
+        rule.min(self.network_critical_step(bound, per_k))
     }
 
     /// The critical step of the bonded system's highest mode (s): `ω²` the largest
@@ -241,9 +241,14 @@ impl DemSystem {
         if bound == 0.0 {
             return Real::INFINITY;
         }
+        self.network_critical_step(bound, self.bond_damping_per_stiffness())
+    }
+
+    /// [`DemSystem::bond_network_critical_step`] given Gershgorin's bound (> 0) and the
+    /// springs' largest `c/k`.
+    fn network_critical_step(&self, bound: Real, per_k: Real) -> Real {
         let omega2 = ((1.0 + crate::modes::RITZ_MARGIN) * self.bond_highest_mode()).min(bound);
-        let zeta = 0.5 * self.bond_damping_per_stiffness() * omega2.sqrt();
-        crate::bond::critical_step(omega2, zeta)
+        crate::bond::critical_step(omega2, 0.5 * per_k * omega2.sqrt())
     }
 
     /// The largest `c / k` of the intact bonds' springs (s): a mode of frequency ω
