@@ -542,7 +542,9 @@ pub(crate) fn drive(
                 stats.interrupted = true;
                 break;
             }
-            model.engine_mut().advance()?;
+            if let Err(e) = model.engine_mut().advance() {
+                return Err(model.explain(e));
+            }
             model.after_step();
         }
         stepping += t0.elapsed().as_secs_f64();
@@ -620,7 +622,9 @@ pub(crate) fn converge(
     while model.engine().steps() < schedule.max_steps && !stop.load(Ordering::Relaxed) {
         let next = (model.engine().steps() + schedule.check_interval).min(schedule.max_steps);
         while model.engine().steps() < next {
-            model.engine_mut().advance()?;
+            if let Err(e) = model.engine_mut().advance() {
+                return Err(model.explain(e));
+            }
             model.after_step();
         }
         model.engine_mut().refresh();

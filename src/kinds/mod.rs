@@ -133,6 +133,11 @@ pub trait Model: Send + Sync {
     /// Called by the run driver after every step (a cheap per-step record, e.g. a
     /// flux to integrate); nothing by default.
     fn after_step(&mut self) {}
+    /// A failure of the engine's step, told in the kind's terms (where, why, and the
+    /// case keys that change it); as it is by default.
+    fn explain(&self, err: RunError) -> RunError {
+        err
+    }
     /// What the model holds beyond its engine's state and the case that a run's next
     /// steps and rows depend on (records accumulated row by row), for a checkpoint;
     /// nothing by default.

@@ -2384,7 +2384,7 @@ impl Model for SandModel {
     /// The track, the initial mass, the sub-steps and the preparation's figures (a
     /// resumed run does not prepare the sample again).
     fn extra_state(&self) -> Vec<u8> {
-        let prepared = serde_json::to_string(&self.prepared).expect("a JSON map serialises");
+        let prepared = prepared_to_json(&self.prepared);
         crate::checkpoint::encode(&(
             &self.track,
             self.initial_mass,
@@ -2412,9 +2412,45 @@ impl Model for SandModel {
         self.initial_mass = initial_mass;
         self.substeps = substeps;
         self.sys.substeps = substeps;
-        self.prepared = serde_json::from_str(&prepared)
-            .map_err(|e| RunError::State(format!("the preparation's figures: {e}")))?;
+        self.prepared = prepared_from_json(&prepared)?;
         Ok(())
+    }
+
+    /// A grain that outran the coupling, placed against the hole: one over the hole is
+    /// being ejected (docs/sand_production.md, "The lattice step"), which a stronger
+    /// cement or a finer lattice prevents, not more DEM sub-steps.
+    fn explain(&self, err: RunError) -> RunError {
+        let RunError::Coupling(coupling::CouplingError::TooFast {
+            id,
+            moved,
+            limit,
+            step,
+        }) = err
+        else {
+            return err;
+        };
+        let p = &self.sys.dem.particles;
+        let Some(i) = p.index_of(id) else {
+            return err;
+        };
+        let w = self.case.domain.width;
+        let (x, v) = (p.position[i], p.velocity[i]);
+        let off_axis = (x.y - 0.5 * w).hypot(x.z - 0.5 * w);
+        let upstream = self.length - x.x;
+        let r_hole = 0.5 * self.case.domain.outlet_diameter;
+        RunError::Unstable {
+            step,
+            what: format!(
+                "grain {id} moved {moved:.3} Δx in one lattice step, more than the coupling follows ({limit} Δx)"
+            ),
+            place: format!(
+                "grain {id}, {:.2} mm off the hole's axis and {:.2} mm upstream of the outlet plane, moving at {:.3} m/s",
+                off_axis * 1e3,
+                upstream * 1e3,
+                v.norm()
+            ),
+            hint: too_fast_hint(off_axis, upstream, p.radius[i], r_hole),
+        }
     }
 
     /// Integrates the flow through the first and the last fluid layers (two node planes
@@ -2639,9 +2675,79 @@ fn mach_hint(mach: f64, grain: Option<(u64, f64, f64)>) -> String {
     }
 }
 
+/// The fix for a grain that outran the coupling, `off_axis` and `upstream` (m) from the
+/// hole's centre, of radius `r`, the hole's radius `r_hole`: a grain over the hole is
+/// being ejected through it.
+fn too_fast_hint(off_axis: f64, upstream: f64, r: f64, r_hole: f64) -> String {
+    if off_axis < r_hole && upstream < 4.0 * r {
+        "a grain over the hole was ejected faster than the lattice follows (the cement around it gave way): a stronger cement (bonds.tensile_strength), a finer lattice.dx or a smaller lattice.tau_min (at τ's floor a grain's Δx a step scales with Δx and with τ − ½); more DEM sub-steps do not help".into()
+    } else {
+        "a grain inside the sample outran the lattice: a finer lattice.dx or a smaller lattice.tau_min (at τ's floor a grain's Δx a step scales with Δx and with τ − ½), or a stronger cement (bonds.tensile_strength)".into()
+    }
+}
+
+/// The preparation's figures as the checkpoint keeps them (JSON text).
+fn prepared_to_json(prepared: &Map<String, Value>) -> String {
+    serde_json::to_string(prepared).expect("a JSON map serialises")
+}
+
+/// [`prepared_to_json`] read back, every number to the bit: serde_json's
+/// `float_roundtrip` feature (Cargo.toml) makes its float parsing exact; without it a
+/// figure such as 1.0269646481038899e-7 came back one unit in the last place off, and a
+/// resumed run's summary differed from the run's (found 2026-12-24).
+fn prepared_from_json(text: &str) -> Result<Map<String, Value>, RunError> {
+    serde_json::from_str(text)
+        .map_err(|e| RunError::State(format!("the preparation's figures: {e}")))
+}
+
 #[cfg(test)]
 mod tests {
-    use super::mach_hint;
+    use super::{mach_hint, prepared_from_json, prepared_to_json, too_fast_hint};
+    use serde_json::{Map, json};
+
+    #[test]
+    fn a_grain_that_outran_the_coupling_over_the_hole_is_told_as_ejected() {
+        // The grain of examples/sand_production_from_sample.toml at 0.7 of the bonds'
+        // critical step (docs/dem.md): 0.12 mm off the axis, 0.45 mm upstream.
+        let over = too_fast_hint(1.2e-4, 4.5e-4, 5.4e-4, 2e-3);
+        assert!(
+            over.contains("ejected") && over.contains("bonds.tensile_strength"),
+            "{over}"
+        );
+        assert!(
+            over.contains("lattice.dx") && over.contains("do not help"),
+            "{over}"
+        );
+        for (off_axis, upstream) in [(3e-3, 4.5e-4), (1e-4, 5e-3)] {
+            let inside = too_fast_hint(off_axis, upstream, 5.4e-4, 2e-3);
+            assert!(
+                !inside.contains("ejected") && inside.contains("lattice.dx"),
+                "{inside}"
+            );
+        }
+    }
+
+    #[test]
+    fn the_preparations_figures_come_back_from_a_checkpoint_to_the_bit() {
+        let mut m = Map::new();
+        // The residual kinetic energy that came back off by one unit in the last place,
+        // and a few values spread over the exponents a summary holds.
+        let values = [
+            1.0269646481038899e-7,
+            0.1 + 0.2,
+            2.0f64.sqrt() * 1e-300,
+            6.02214076e23,
+        ];
+        for (k, v) in values.iter().enumerate() {
+            m.insert(format!("v{k}"), json!(v));
+        }
+        let back = prepared_from_json(&prepared_to_json(&m)).unwrap();
+        for (k, v) in values.iter().enumerate() {
+            let got = back[&format!("v{k}")].as_f64().unwrap();
+            assert_eq!(got.to_bits(), v.to_bits(), "{v:e} came back as {got:e}");
+        }
+        assert_eq!(back, m);
+    }
 
     #[test]
     fn the_mach_guard_names_a_bursting_grain_and_otherwise_the_rate() {
