@@ -101,13 +101,15 @@ impl Simulation {
         n: u64,
         stop: &std::sync::atomic::AtomicBool,
     ) -> Result<u64, RunError> {
-        let engine = self.model.engine_mut();
         let mut done = 0;
         while done < n && !stop.load(std::sync::atomic::Ordering::Relaxed) {
-            engine.advance()?;
+            if let Err(e) = self.model.engine_mut().advance() {
+                // Told in the kind's terms, as a run tells it (`Model::explain`).
+                return Err(self.model.explain(e));
+            }
             done += 1;
         }
-        engine.refresh();
+        self.model.engine_mut().refresh();
         let sums = self.model.engine().solver().map(Solver::fluid_sums);
         check(self.model.as_ref(), sums.as_ref()).map(|_| done)
     }
