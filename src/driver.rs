@@ -542,9 +542,7 @@ pub(crate) fn drive(
                 stats.interrupted = true;
                 break;
             }
-            if let Err(e) = model.engine_mut().advance() {
-                return Err(model.explain(e));
-            }
+            crate::kinds::advance(model)?;
             model.after_step();
         }
         stepping += t0.elapsed().as_secs_f64();
@@ -622,9 +620,7 @@ pub(crate) fn converge(
     while model.engine().steps() < schedule.max_steps && !stop.load(Ordering::Relaxed) {
         let next = (model.engine().steps() + schedule.check_interval).min(schedule.max_steps);
         while model.engine().steps() < next {
-            if let Err(e) = model.engine_mut().advance() {
-                return Err(model.explain(e));
-            }
+            crate::kinds::advance(model)?;
             model.after_step();
         }
         model.engine_mut().refresh();

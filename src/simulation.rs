@@ -103,10 +103,7 @@ impl Simulation {
     ) -> Result<u64, RunError> {
         let mut done = 0;
         while done < n && !stop.load(std::sync::atomic::Ordering::Relaxed) {
-            if let Err(e) = self.model.engine_mut().advance() {
-                // Told in the kind's terms, as a run tells it (`Model::explain`).
-                return Err(self.model.explain(e));
-            }
+            crate::kinds::advance(self.model.as_mut())?;
             done += 1;
         }
         self.model.engine_mut().refresh();

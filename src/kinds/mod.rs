@@ -134,7 +134,7 @@ pub trait Model: Send + Sync {
     /// flux to integrate); nothing by default.
     fn after_step(&mut self) {}
     /// A failure of the engine's step, told in the kind's terms (where, why, and the
-    /// case keys that change it); as it is by default.
+    /// case keys that change it); as it is by default. Called by [`advance`].
     fn explain(&self, err: RunError) -> RunError {
         err
     }
@@ -167,6 +167,12 @@ pub trait Model: Send + Sync {
         e.time()
             .unwrap_or_else(|| self.units().map_or(0.0, |u| u.time_to_si(e.steps() as f64)))
     }
+}
+
+/// One step of `model`'s engine, a failure told through [`Model::explain`]: how the run
+/// driver and [`crate::Simulation`] step a model.
+pub(crate) fn advance(model: &mut dyn Model) -> Result<(), RunError> {
+    model.engine_mut().advance().map_err(|e| model.explain(e))
 }
 
 /// The guards' limits and the fixes they name.

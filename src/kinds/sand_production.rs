@@ -2429,15 +2429,15 @@ impl Model for SandModel {
         else {
             return err;
         };
-        let p = &self.sys.dem.particles;
-        let Some(i) = p.index_of(id) else {
+        let dem = &self.sys.dem;
+        let p = &dem.particles;
+        let (Some(i), Some((centre, r_hole))) = (p.index_of(id), dem.walls[self.walls.outlet].hole)
+        else {
             return err;
         };
-        let w = self.case.domain.width;
-        let (x, v) = (p.position[i], p.velocity[i]);
-        let off_axis = (x.y - 0.5 * w).hypot(x.z - 0.5 * w);
-        let upstream = self.length - x.x;
-        let r_hole = 0.5 * self.case.domain.outlet_diameter;
+        let (d, v) = (p.position[i] - centre, p.velocity[i]);
+        // The outlet plane is normal to x.
+        let (off_axis, upstream) = (d.y.hypot(d.z), -d.x);
         RunError::Unstable {
             step,
             what: format!(
