@@ -348,6 +348,21 @@ pub enum HoleOpens {
     Compaction,
     /// After bonding: the sample's stored stress is released over it at once.
     Bonded,
+    /// When the fluid comes on: the bonded sample settles against the closed outlet
+    /// plane, and its stored stress is released over the hole under flow.
+    Injection,
+}
+
+/// What becomes of a grain over the hole too fast for the coupling
+/// (`outlet.fast_grains`).
+#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum FastGrains {
+    /// The coupling lets it go: off the lattice until it leaves or slows down.
+    #[default]
+    Release,
+    /// The run stops with the grain placed against the hole.
+    Stop,
 }
 
 /// `[outlet]`.
@@ -357,10 +372,19 @@ pub struct OutletSection {
     /// `"face"` (default) or `"hole"`.
     #[serde(default)]
     pub fluid: FluidOutlet,
-    /// `"compaction"` (default) or `"bonded"`.
+    /// `"compaction"` (default), `"bonded"` or `"injection"`.
     #[serde(default)]
     pub opens: HoleOpens,
+    /// `"release"` (default) or `"stop"`.
+    #[serde(default)]
+    pub fast_grains: FastGrains,
 }
+
+/// How far upstream of the outlet plane the centre of a grain over the hole (overlapping
+/// its circle) counts as leaving, in the grain's radii: the coupling lets go of one
+/// there that it cannot follow (`outlet.fast_grains = "release"`), and a run that stops
+/// on one tells it as ejected.
+const EXIT_DEPTH_RADII: f64 = 4.0;
 
 /// The upstream face of the sample during injection (`upstream.face`).
 #[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
@@ -969,10 +993,13 @@ impl SandProductionCase {
                 return Err(ctx.invalid(
                     "outlet.opens",
                     "\"compaction\"".into(),
-                    "a sample of preparation.from was made against a closed outlet plane: its hole opens after bonding; remove outlet.opens or set it to \"bonded\"".into(),
+                    "a sample of preparation.from was made against a closed outlet plane: its hole opens after bonding; remove outlet.opens or set it to \"bonded\" or \"injection\"".into(),
                 ));
             }
-            HoleOpens::Bonded
+            match self.outlet.opens {
+                HoleOpens::Injection => HoleOpens::Injection,
+                _ => HoleOpens::Bonded,
+            }
         } else {
             self.outlet.opens
         };
@@ -1510,6 +1537,18 @@ impl Kind for SandProductionCase {
         }
         sys.max_displacement = self.coupling.max_displacement;
         sys.force_relaxation = self.coupling.force_relaxation(FORCE_RELAXATION);
+        if self.outlet.fast_grains == FastGrains::Release {
+            // A grain ejected through the hole faster than the lattice follows is gone
+            // a step or two later: the fluid lets go of it instead of the run stopping
+            // (docs/sand_production.md, "Grains faster than the lattice").
+            let outlet = &sys.dem.walls[walls.outlet];
+            sys.exit = outlet.hole.map(|(centre, radius)| coupling::Exit {
+                centre,
+                outward: -outlet.normal,
+                radius,
+                depth: EXIT_DEPTH_RADII,
+            });
+        }
         let mut model = SandModel {
             case: self.clone(),
             setup: s.clone(),
@@ -1823,8 +1862,9 @@ impl SandProductionCase {
         sys.removed.clear();
         let breaks = std::mem::take(&mut sys.breaks);
         let preparation_breaks = breaks.len();
-        if s.opens == HoleOpens::Bonded && sys.walls[OUTLET].hole.is_none() {
-            // A resumed run skips the stages: its state comes from the checkpoint.
+        if s.opens != HoleOpens::Compaction && sys.walls[OUTLET].hole.is_none() {
+            // `"injection"`: the hole opens as the fluid comes on; `"bonded"`: a resumed
+            // run skips the stages (its state comes from the checkpoint).
             sys.walls[OUTLET].hole = Some((hole_centre, r_hole));
             dem::update_areas(&mut sys);
         }
@@ -1918,6 +1958,8 @@ struct Track {
     structure_k: Option<f64>,
     /// Mass of the largest bonded cluster (the sample) at the first row (kg).
     sample_mass0: Option<f64>,
+    /// Ids of the grains the coupling let go of over the hole, sorted.
+    released: Vec<u64>,
 }
 
 /// A sand-production run.
@@ -2365,6 +2407,7 @@ impl Model for SandModel {
                 "fragment_count",
                 fragments.sizes.len().saturating_sub(1) as f64,
             ),
+            ("released_count", tr.released.len() as f64),
         ];
         let done = run.stop_at_steady && tr.steady_at.is_some();
         Ok(Observation {
@@ -2461,6 +2504,11 @@ impl Model for SandModel {
         self.track.outflow += q * dt;
         let q = self.plane_flux(1);
         self.track.inflow += q * dt;
+        for &id in self.sys.released() {
+            if let Err(at) = self.track.released.binary_search(&id) {
+                self.track.released.insert(at, id);
+            }
+        }
     }
 
     /// The logs of produced grains and broken bonds, rewritten at every row, and a
@@ -2540,6 +2588,7 @@ impl Model for SandModel {
             "fragment_count".into(),
             json!(fragments.sizes.len().saturating_sub(1)),
         );
+        m.insert("released_count".into(), json!(tr.released.len()));
         m.insert(
             "structure_permeability_initial_m2".into(),
             json!(tr.structure_k0),
@@ -2679,8 +2728,8 @@ fn mach_hint(mach: f64, grain: Option<(u64, f64, f64)>) -> String {
 /// hole's centre, of radius `r`, the hole's radius `r_hole`: a grain over the hole is
 /// being ejected through it.
 fn too_fast_hint(off_axis: f64, upstream: f64, r: f64, r_hole: f64) -> String {
-    if off_axis < r_hole && upstream < 4.0 * r {
-        "a grain over the hole was ejected faster than the lattice follows (the cement around it gave way): a stronger cement (bonds.tensile_strength), a finer lattice.dx or a smaller lattice.tau_min (at τ's floor a grain's Δx a step scales with Δx and with τ − ½); more DEM sub-steps do not help".into()
+    if off_axis < r_hole + r && upstream < EXIT_DEPTH_RADII * r {
+        "a grain over the hole was ejected faster than the lattice follows (the cement around it gave way): outlet.fast_grains = \"release\" (the default) lets the fluid let go of such a grain, to leave as produced sand; or a stronger cement (bonds.tensile_strength), a finer lattice.dx or a smaller lattice.tau_min (at τ's floor a grain's Δx a step scales with Δx and with τ − ½); more DEM sub-steps do not help".into()
     } else {
         "a grain inside the sample outran the lattice: a finer lattice.dx or a smaller lattice.tau_min (at τ's floor a grain's Δx a step scales with Δx and with τ − ½), or a stronger cement (bonds.tensile_strength)".into()
     }

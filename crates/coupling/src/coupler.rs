@@ -66,6 +66,8 @@ pub struct Coupler {
     ids: Vec<u64>,
     centres: Vec<[f64; 3]>,
     moved: Vec<bool>,
+    /// Particles (by index) left off the lattice ([`Coupler::leave_out`]).
+    left_out: Vec<bool>,
 }
 
 impl Coupler {
@@ -81,7 +83,17 @@ impl Coupler {
             ids: Vec::new(),
             centres: Vec::new(),
             moved: Vec::new(),
+            left_out: Vec::new(),
         }
+    }
+
+    /// Leaves the particles whose index is `true` in `mask` off the lattice in the next
+    /// [`Coupler::map`] or [`Coupler::step`] and those after, until called again: they
+    /// cover no cell and get no force or torque (the fluid does not see them). An
+    /// empty mask couples every particle, as does a new coupler.
+    pub fn leave_out(&mut self, mask: &[bool]) {
+        self.left_out.clear();
+        self.left_out.extend_from_slice(mask);
     }
 
     /// How many planes the last [`Coupler::map`] or [`Coupler::step`] covered anew, of
@@ -253,6 +265,9 @@ impl Coupler {
             plane.bin.clear();
         }
         for p in 0..n {
+            if self.left_out.get(p) == Some(&true) {
+                continue;
+            }
             let c = self.centres[p];
             let r = particles.radius[p] / dx;
             for k in ceil_i64(c[2] - r - 1.0)..=floor_i64(c[2] + r + 1.0) {

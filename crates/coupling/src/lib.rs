@@ -19,6 +19,6 @@ mod weighting;
 pub use coupler::{Coupler, CouplerParams};
 pub use fraction::{SampledRow, Sampler, cell_fraction};
 pub use held::{HeldState, HeldSystem};
-pub use system::{CoupledState, CoupledSystem, CouplingError};
+pub use system::{CoupledState, CoupledSystem, CouplingError, Exit};
 pub use units::Units;
 pub use weighting::{SurfacePoint, Weighting};

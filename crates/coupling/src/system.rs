@@ -37,6 +37,36 @@ pub enum CouplingError {
     },
 }
 
+/// An exit of the particles — the hole of a wall seen from inside — where a particle
+/// too fast for the coupling is let go of by it instead of stopping the step
+/// ([`CoupledSystem::exit`]): one leaving through a hole may be ejected faster than a
+/// lattice at τ near ½ follows, and is gone a step or two later.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Exit {
+    /// The hole's centre on its wall (m).
+    pub centre: Vec3,
+    /// Unit normal of the wall, pointing out of the domain through the hole.
+    pub outward: Vec3,
+    /// The hole's radius (m).
+    pub radius: f64,
+    /// How far before the wall a particle's centre may be and still be in the exit, in
+    /// the particle's radii.
+    pub depth: f64,
+}
+
+impl Exit {
+    /// Whether a particle of radius `r` centred at `x` is in the exit: over the hole
+    /// (its centre less than `radius + r` from the hole's axis, so that it overlaps the
+    /// hole's circle — a grain at the rim too), less than `depth · r` before the wall or
+    /// past it.
+    pub fn contains(&self, x: &Vec3, r: f64) -> bool {
+        let d = x - self.centre;
+        let along = d.dot(&self.outward);
+        let reach = self.radius + r;
+        (d - self.outward * along).norm_squared() < reach * reach && along > -self.depth * r
+    }
+}
+
 /// The state of a [`CoupledSystem`] ([`CoupledSystem::export_state`]): the fluid's, the
 /// particles', and the hydrodynamic force and torque of the last step (the coupler's
 /// cells are a function of the particles, made from them at every step — where they
@@ -73,6 +103,16 @@ pub struct CoupledSystem {
     pub hydro_force: Vec<Vec3>,
     /// Hydrodynamic torque applied to each particle in the last step (N m).
     pub hydro_torque: Vec<Vec3>,
+    /// Where a particle too fast for the coupling is let go of instead of stopping the
+    /// step; none by default. A particle in the exit whose surface moves more than
+    /// [`CoupledSystem::max_displacement`] a lattice step (`(|v| + |ω| r) Δt`) is left
+    /// off the lattice for the step ([`Coupler::leave_out`]: no cells, no force), and
+    /// one that ends or starts a step in the exit is not held to the displacement limit.
+    /// The choice is made from the particles' state at each step, so it is not state.
+    pub exit: Option<Exit>,
+    /// Ids of the particles left off the lattice in the last step, in index order.
+    released: Vec<u64>,
+    mask: Vec<bool>,
     /// The force and torque of the step before, while a step blends them in.
     before: (Vec<Vec3>, Vec<Vec3>),
     /// Ids and positions at the start of the last step, for the displacement check.
@@ -117,6 +157,9 @@ impl CoupledSystem {
             force_relaxation: 0.0,
             hydro_force: Vec::new(),
             hydro_torque: Vec::new(),
+            exit: None,
+            released: Vec::new(),
+            mask: Vec::new(),
             before: (Vec::new(), Vec::new()),
             start_ids: Vec::new(),
             start: Vec::new(),
@@ -166,6 +209,12 @@ impl CoupledSystem {
         Ok(())
     }
 
+    /// Ids of the particles the last step left off the lattice in the exit
+    /// ([`CoupledSystem::exit`]), in index order.
+    pub fn released(&self) -> &[u64] {
+        &self.released
+    }
+
     /// Simulated time (s).
     pub fn time(&self) -> f64 {
         self.lbm.time_step() as f64 * self.coupler.units().dt
@@ -192,6 +241,31 @@ impl CoupledSystem {
         }
     }
 
+    /// Leaves off the lattice the particles in the exit too fast for the coupling
+    /// ([`CoupledSystem::exit`]).
+    fn release(&mut self) {
+        self.released.clear();
+        self.mask.clear();
+        if let Some(exit) = self.exit {
+            let p = &self.dem.particles;
+            let u = self.coupler.units();
+            let per_step = self.max_displacement * u.dx / u.dt;
+            for i in 0..p.len() {
+                let (x, r) = (&p.position[i], p.radius[i]);
+                let surface = p.velocity[i].norm() + p.angular_velocity[i].norm() * r;
+                let out = surface > per_step && exit.contains(x, r);
+                if out {
+                    self.released.push(p.id[i]);
+                }
+                self.mask.push(out);
+            }
+        }
+        if self.released.is_empty() {
+            self.mask.clear();
+        }
+        self.coupler.leave_out(&self.mask);
+    }
+
     fn step_inner(&mut self) -> Result<(), CouplingError> {
         let n = self.dem.particles.len();
         let w = self.force_relaxation;
@@ -200,6 +274,7 @@ impl CoupledSystem {
             std::mem::swap(&mut self.hydro_force, &mut self.before.0);
             std::mem::swap(&mut self.hydro_torque, &mut self.before.1);
         }
+        self.release();
         self.coupler.step(
             &mut self.lbm,
             &self.dem.particles,
@@ -237,10 +312,15 @@ impl CoupledSystem {
         // Displacement check by id (particles may have left through a hole).
         let dx = self.coupler.units().dx;
         let limit = self.max_displacement;
+        let p = &self.dem.particles;
         for (k, id) in self.start_ids.iter().enumerate() {
-            if let Some(i) = self.dem.particles.index_of(*id) {
-                let moved = (self.dem.particles.position[i] - self.start[k]).norm() / dx;
-                if moved > limit {
+            if let Some(i) = p.index_of(*id) {
+                let moved = (p.position[i] - self.start[k]).norm() / dx;
+                let exits = self.exit.is_some_and(|e| {
+                    e.contains(&p.position[i], p.radius[i])
+                        || e.contains(&self.start[k], p.radius[i])
+                });
+                if moved > limit && !exits {
                     return Err(CouplingError::TooFast {
                         id: *id,
                         moved,
@@ -251,5 +331,95 @@ impl CoupledSystem {
             }
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{CouplerParams, Units};
+    use dem::{DemParams, Material, Particles, Wall};
+
+    /// A sphere of radius 2 moving at `v` (lattice units) in a 16³ periodic fluid, a
+    /// wall with a hole of radius 3 at x = 12.5 (normal −x, into the domain).
+    fn system(start: Vec3, v: Vec3) -> CoupledSystem {
+        let units = Units {
+            dx: 1.0,
+            dt: 1.0,
+            rho: 1.0,
+        };
+        let n = 16;
+        let lbm = Solver::new(
+            lbm::Geometry::new(n, n, n),
+            lbm::Params {
+                tau: 0.8,
+                collision: lbm::Collision::TRT,
+                force: [0.0; 3],
+            },
+        )
+        .unwrap();
+        let soft = Material {
+            young: 100.0,
+            ..Material::default()
+        };
+        let mut p = Particles::new();
+        p.add(start, 2.0, 2.65 * 4.0 / 3.0 * std::f64::consts::PI * 8.0, 0);
+        p.velocity[0] = v;
+        let mut wall = Wall::new(Vec3::new(12.5, 0.0, 0.0), Vec3::new(-1.0, 0.0, 0.0), soft);
+        wall.hole = Some((Vec3::new(12.5, 7.5, 7.5), 3.0));
+        let params = DemParams {
+            dt: 0.25,
+            ..DemParams::default()
+        };
+        let dem = DemSystem::new(p, vec![soft], vec![wall], params).unwrap();
+        let coupler = Coupler::new([n; 3], units, 0.8, CouplerParams::default());
+        CoupledSystem::new(lbm, dem, coupler, 4).unwrap()
+    }
+
+    fn exit() -> Exit {
+        Exit {
+            centre: Vec3::new(12.5, 7.5, 7.5),
+            outward: Vec3::new(1.0, 0.0, 0.0),
+            radius: 3.0,
+            depth: 4.0,
+        }
+    }
+
+    #[test]
+    fn a_particle_too_fast_for_the_coupling_stops_the_step_unless_it_is_leaving_by_the_exit() {
+        let toward_hole = (Vec3::new(6.0, 7.5, 7.5), Vec3::new(0.8, 0.0, 0.0));
+        // Without an exit the step stops, as it always did.
+        let mut sys = system(toward_hole.0, toward_hole.1);
+        assert!(matches!(sys.step(), Err(CouplingError::TooFast { .. })));
+        // With one, the particle is let go of by the fluid (no cells, no force) and
+        // leaves through the hole a few steps later, recorded as any that leaves.
+        let mut sys = system(toward_hole.0, toward_hole.1);
+        sys.exit = Some(exit());
+        for step in 0..12 {
+            sys.step().unwrap_or_else(|e| panic!("step {step}: {e}"));
+            if sys.dem.particles.is_empty() {
+                break;
+            }
+            assert_eq!(sys.released(), &[0], "step {step}");
+            assert_eq!(sys.hydro_force[0], Vec3::zeros(), "step {step}");
+            assert_eq!(sys.coupler.cells().len(), 0, "step {step}");
+        }
+        assert!(
+            sys.dem.particles.is_empty(),
+            "the particle should have left"
+        );
+        assert_eq!(sys.dem.removed.len(), 1);
+        // Slow, in the exit, it stays coupled: covered cells, a force.
+        let mut sys = system(toward_hole.0, Vec3::new(0.1, 0.0, 0.0));
+        sys.exit = Some(exit());
+        sys.step().unwrap();
+        assert!(sys.released().is_empty());
+        assert!(sys.coupler.cells().len() > 0 && sys.hydro_force[0].norm() > 0.0);
+        // Too fast away from the hole (across the flow, clear of its circle), it stops
+        // the step even with the exit.
+        let mut sys = system(Vec3::new(6.0, 1.5, 7.5), Vec3::new(0.0, 0.0, 0.8));
+        sys.exit = Some(exit());
+        assert!(matches!(sys.step(), Err(CouplingError::TooFast { .. })));
+        assert!(sys.released().is_empty());
     }
 }
