@@ -348,9 +348,6 @@ pub enum HoleOpens {
     Compaction,
     /// After bonding: the sample's stored stress is released over it at once.
     Bonded,
-    /// When the fluid comes on: the bonded sample settles against the closed outlet
-    /// plane, and its stored stress is released over the hole under flow.
-    Injection,
 }
 
 /// What becomes of a grain over the hole too fast for the coupling
@@ -372,7 +369,7 @@ pub struct OutletSection {
     /// `"face"` (default) or `"hole"`.
     #[serde(default)]
     pub fluid: FluidOutlet,
-    /// `"compaction"` (default), `"bonded"` or `"injection"`.
+    /// `"compaction"` (default) or `"bonded"`.
     #[serde(default)]
     pub opens: HoleOpens,
     /// `"release"` (default) or `"stop"`.
@@ -993,13 +990,10 @@ impl SandProductionCase {
                 return Err(ctx.invalid(
                     "outlet.opens",
                     "\"compaction\"".into(),
-                    "a sample of preparation.from was made against a closed outlet plane: its hole opens after bonding; remove outlet.opens or set it to \"bonded\" or \"injection\"".into(),
+                    "a sample of preparation.from was made against a closed outlet plane: its hole opens after bonding; remove outlet.opens or set it to \"bonded\"".into(),
                 ));
             }
-            match self.outlet.opens {
-                HoleOpens::Injection => HoleOpens::Injection,
-                _ => HoleOpens::Bonded,
-            }
+            HoleOpens::Bonded
         } else {
             self.outlet.opens
         };
@@ -1862,9 +1856,8 @@ impl SandProductionCase {
         sys.removed.clear();
         let breaks = std::mem::take(&mut sys.breaks);
         let preparation_breaks = breaks.len();
-        if s.opens != HoleOpens::Compaction && sys.walls[OUTLET].hole.is_none() {
-            // `"injection"`: the hole opens as the fluid comes on; `"bonded"`: a resumed
-            // run skips the stages (its state comes from the checkpoint).
+        if s.opens == HoleOpens::Bonded && sys.walls[OUTLET].hole.is_none() {
+            // A resumed run skips the stages: its state comes from the checkpoint.
             sys.walls[OUTLET].hole = Some((hole_centre, r_hole));
             dem::update_areas(&mut sys);
         }

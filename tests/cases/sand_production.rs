@@ -4,7 +4,8 @@
 
 use std::collections::HashMap;
 
-use lbdem::{Case, RunOptions};
+use lbdem::error::RunError;
+use lbdem::{Case, RunOptions, Simulation};
 
 use crate::error_of;
 
@@ -45,6 +46,66 @@ fn with(extra: &str, replace: &[(&str, &str)]) -> String {
     s
 }
 
+/// A grain thrown out through the hole faster than the lattice follows (3 m/s; the
+/// coupling follows 0.5 Δx a lattice step, 1.2 m/s here) is let go of by the coupling
+/// and leaves as produced sand, the fluid undisturbed; with `outlet.fast_grains =
+/// "stop"` it stays coupled and the run stops.
+#[test]
+fn a_grain_ejected_faster_than_the_lattice_follows_leaves_as_produced_sand() {
+    for stop in [false, true] {
+        let extra = if stop {
+            "\n[outlet]\nfast_grains = \"stop\"\n"
+        } else {
+            ""
+        };
+        let case = Case::parse(&with(extra, &[]), None).unwrap();
+        let mut sim = Simulation::new(&case, Some(2)).unwrap();
+        sim.step(2).unwrap();
+        let sys = sim.coupled_mut().unwrap();
+        let (centre, _) = sys.dem.walls.iter().find_map(|w| w.hole).unwrap();
+        let p = &mut sys.dem.particles;
+        let i = (0..p.len())
+            .min_by(|&a, &b| {
+                let d = |k: usize| (p.position[k] - centre).norm();
+                d(a).total_cmp(&d(b))
+            })
+            .unwrap();
+        let id = p.id[i];
+        let upstream = centre.x - p.position[i].x;
+        assert!(
+            upstream < 4.0 * p.radius[i],
+            "grain {id} {upstream} m upstream"
+        );
+        p.velocity[i].x = 3.0;
+        if stop {
+            // Coupled, the grain drives the pore fluid beside it past the Mach guard
+            // (it is through the hole by the end of the step, so the displacement
+            // check no longer sees it).
+            let e = sim.step(1);
+            assert!(matches!(e, Err(RunError::Unstable { .. })), "{e:?}");
+            assert!(sim.coupled_mut().unwrap().released().is_empty());
+            continue;
+        }
+        let mut released = false;
+        for step in 0..4 {
+            sim.step(1).unwrap_or_else(|e| panic!("step {step}: {e}"));
+            let sys = sim.coupled_mut().unwrap();
+            released |= sys.released().contains(&id);
+        }
+        let dem = sim.dem().unwrap();
+        eprintln!(
+            "grain {id}, {upstream:.2e} m upstream: removed {:?}",
+            dem.removed
+        );
+        assert!(released, "grain {id} was not let go of");
+        assert!(
+            dem.removed.iter().any(|r| r.id == id),
+            "grain {id} did not leave"
+        );
+        assert!(dem.particles.index_of(id).is_none());
+    }
+}
+
 /// Also: the same run on one thread is the same, bit for bit, with its broken bonds and
 /// removed grains (every dataset of `results.h5`).
 #[test]
@@ -67,6 +128,13 @@ fn a_tiny_run_keeps_its_mass_and_loses_grains_only_through_the_hole() {
         f("produced_mass_kg"),
     );
     assert!(f("produced_count") >= 1.0, "no sand produced");
+    // The grains the coupling let go of over the hole, counted (whether any is that
+    // fast in 0.004 s is up to round-off).
+    assert!(
+        s["released_count"].as_u64().is_some(),
+        "{:?}",
+        s["released_count"]
+    );
     // Bonds break in the bonded settling (the confining load taken over by the bonds)
     // and, in some runs, at the hole's rim in the injection: whether the rim gives in
     // 0.004 s is up to round-off (docs/sand_production.md). Both logs are checked below.
