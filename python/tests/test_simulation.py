@@ -216,6 +216,8 @@ def test_sand_production_runs_steps_and_plots(tmp_path):
     res = lbdem.run(case, out=str(tmp_path / "sand"))
     ts = res.timeseries(as_frame=False)
     assert ts["produced_mass_kg"][-1] == res.summary["produced_mass_kg"]
+    # The grains the coupling let go of over the hole (outlet.fast_grains), as counted.
+    assert ts["released_count"][-1] == res.summary["released_count"]
     assert set(res.produced()) >= {"id", "time_s", "mass_kg", "radius_m", "position", "velocity"}
     # The broken-bond logs of the injection and of the preparation, as the summary counts.
     assert len(res.breaks()["i"]) == res.summary["broken_bonds"]

@@ -1534,13 +1534,16 @@ impl Kind for SandProductionCase {
         if self.outlet.fast_grains == FastGrains::Release {
             // A grain ejected through the hole faster than the lattice follows is gone
             // a step or two later: the fluid lets go of it instead of the run stopping
-            // (docs/sand_production.md, "Grains faster than the lattice").
+            // (docs/sand_production.md, "Grains faster than the lattice") — from the
+            // speed at which it would drive the pore fluid past the Mach guard.
             let outlet = &sys.dem.walls[walls.outlet];
+            let sound = s.units.dx / s.units.dt / 3f64.sqrt();
             sys.exit = outlet.hole.map(|(centre, radius)| coupling::Exit {
                 centre,
                 outward: -outlet.normal,
                 radius,
                 depth: EXIT_DEPTH_RADII,
+                speed: self.lattice.max_mach * sound,
             });
         }
         let mut model = SandModel {

@@ -52,6 +52,10 @@ pub struct Exit {
     /// How far before the wall a particle's centre may be and still be in the exit, in
     /// the particle's radii.
     pub depth: f64,
+    /// The surface speed `|v| + |ω| r` (m/s) above which a particle in the exit is left
+    /// off the lattice; at most [`CoupledSystem::max_displacement`] Δx a lattice step
+    /// (a faster one is let go of whatever this says).
+    pub speed: f64,
 }
 
 impl Exit {
@@ -104,8 +108,8 @@ pub struct CoupledSystem {
     /// Hydrodynamic torque applied to each particle in the last step (N m).
     pub hydro_torque: Vec<Vec3>,
     /// Where a particle too fast for the coupling is let go of instead of stopping the
-    /// step; none by default. A particle in the exit whose surface moves more than
-    /// [`CoupledSystem::max_displacement`] a lattice step (`(|v| + |ω| r) Δt`) is left
+    /// step; none by default. A particle in the exit whose surface moves faster than
+    /// [`Exit::speed`] or [`CoupledSystem::max_displacement`] Δx a lattice step is left
     /// off the lattice for the step ([`Coupler::leave_out`]: no cells, no force), and
     /// one that ends or starts a step in the exit is not held to the displacement limit.
     /// The choice is made from the particles' state at each step, so it is not state.
@@ -249,7 +253,7 @@ impl CoupledSystem {
         if let Some(exit) = self.exit {
             let p = &self.dem.particles;
             let u = self.coupler.units();
-            let per_step = self.max_displacement * u.dx / u.dt;
+            let per_step = exit.speed.min(self.max_displacement * u.dx / u.dt);
             for i in 0..p.len() {
                 let (x, r) = (&p.position[i], p.radius[i]);
                 let surface = p.velocity[i].norm() + p.angular_velocity[i].norm() * r;
@@ -382,6 +386,7 @@ mod tests {
             outward: Vec3::new(1.0, 0.0, 0.0),
             radius: 3.0,
             depth: 4.0,
+            speed: 0.5,
         }
     }
 
