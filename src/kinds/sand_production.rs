@@ -793,6 +793,15 @@ pub struct SandSetup {
 }
 
 impl SandProductionCase {
+    /// The surface speed (m/s) above which the coupling lets go of a grain over the
+    /// hole (`outlet.fast_grains = "release"`): the speed at which it would drive the
+    /// pore fluid past the Mach guard, `lattice.max_mach` times the lattice's sound
+    /// speed — the coupling itself lets go of one faster than `max_displacement` a step.
+    fn release_speed(&self, units: &Units) -> f64 {
+        let per_step = self.coupling.max_displacement * units.dx / units.dt;
+        (self.lattice.max_mach * units.dx / units.dt / 3f64.sqrt()).min(per_step)
+    }
+
     /// The sample of `preparation.from`, with the grains and bonds it brings: checked
     /// against the case (a packing's file, a box that fills the cross-section, no keys
     /// that would contradict it).
@@ -1302,6 +1311,14 @@ impl SandProductionCase {
             None,
             Some(s.units.velocity_to_lattice(s.peak_velocity) * 3f64.sqrt()),
         );
+        if self.outlet.fast_grains == FastGrains::Release {
+            let v = self.release_speed(&s.units);
+            d.push(
+                "grains over the hole let go of above",
+                Some((v, "m/s")),
+                Some(s.units.velocity_to_lattice(v)),
+            );
+        }
         let pore = s.inlet_velocity / POROSITY_ESTIMATE;
         d.push(
             "grain Reynolds number (pore velocity)",
@@ -1537,13 +1554,12 @@ impl Kind for SandProductionCase {
             // (docs/sand_production.md, "Grains faster than the lattice") — from the
             // speed at which it would drive the pore fluid past the Mach guard.
             let outlet = &sys.dem.walls[walls.outlet];
-            let sound = s.units.dx / s.units.dt / 3f64.sqrt();
             sys.exit = outlet.hole.map(|(centre, radius)| coupling::Exit {
                 centre,
                 outward: -outlet.normal,
                 radius,
                 depth: EXIT_DEPTH_RADII,
-                speed: self.lattice.max_mach * sound,
+                speed: self.release_speed(&s.units),
             });
         }
         let mut model = SandModel {
