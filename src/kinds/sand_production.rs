@@ -794,12 +794,15 @@ pub struct SandSetup {
 
 impl SandProductionCase {
     /// The surface speed (m/s) above which the coupling lets go of a grain over the
-    /// hole (`outlet.fast_grains = "release"`): the speed at which it would drive the
-    /// pore fluid past the Mach guard, `lattice.max_mach` times the lattice's sound
-    /// speed — the coupling itself lets go of one faster than `max_displacement` a step.
+    /// hole (`outlet.fast_grains = "release"`): half the speed at which it would drive
+    /// the pore fluid past the Mach guard, `lattice.max_mach` times the lattice's sound
+    /// speed. Half, because the fluid of the cells a grain covered moves with it, and
+    /// is pore fluid once the grain is let go of: the grain's speed in the step before
+    /// is what that fluid is left with. The coupling itself lets go of one faster than
+    /// `max_displacement` a step.
     fn release_speed(&self, units: &Units) -> f64 {
         let per_step = self.coupling.max_displacement * units.dx / units.dt;
-        (self.lattice.max_mach * units.dx / units.dt / 3f64.sqrt()).min(per_step)
+        (0.5 * self.lattice.max_mach * units.dx / units.dt / 3f64.sqrt()).min(per_step)
     }
 
     /// The sample of `preparation.from`, with the grains and bonds it brings: checked
