@@ -124,6 +124,11 @@ pub trait Engine: Send + Sync {
     fn coupled_mut(&mut self) -> Option<&mut CoupledSystem> {
         None
     }
+    /// Ids of the particles the last coupled step left off the lattice in an exit
+    /// (`coupling::CoupledSystem::released`); none for the other engines.
+    fn released(&self) -> &[u64] {
+        &[]
+    }
     /// The state a checkpoint holds.
     fn export_state(&self) -> State;
     /// [`Engine::export_state`] borrowed, for writing it without a copy of the fluid.
@@ -242,6 +247,9 @@ impl Engine for CoupledSystem {
     }
     fn coupled_mut(&mut self) -> Option<&mut CoupledSystem> {
         Some(self)
+    }
+    fn released(&self) -> &[u64] {
+        CoupledSystem::released(self)
     }
     fn export_state(&self) -> State {
         State::Coupled(Box::new(CoupledSystem::export_state(self)))

@@ -160,6 +160,12 @@ impl Simulation {
         self.model.engine_mut().coupled_mut()
     }
 
+    /// Ids of the grains the last step's coupling let go of over the hole, too fast for
+    /// the lattice (`sand_production`'s `outlet.fast_grains`); empty for other kinds.
+    pub fn released(&self) -> &[u64] {
+        self.model.engine().released()
+    }
+
     /// The particles (the held sphere of `fixed_sphere_drag`), for kinds that have them.
     pub fn particles(&self) -> Option<&Particles> {
         self.model.engine().particles()

@@ -308,6 +308,13 @@ class Simulation:
         return self._inner.produced_mass
 
     @property
+    def released(self) -> np.ndarray:
+        """Ids (n,) uint64 of the grains the last step's coupling let go of over the
+        hole, too fast for the lattice (``sand_production``'s ``outlet.fast_grains``;
+        they feel no fluid force in that step); empty for the other kinds."""
+        return self._inner.released()
+
+    @property
     def produced(self) -> Arrays:
         """The produced-grain log: ``id`` (n,) uint64; ``time_s``, ``mass_kg``,
         ``radius_m`` (n,) float64; ``position`` (m, where it crossed) and ``velocity``

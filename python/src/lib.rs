@@ -512,6 +512,12 @@ impl PySimulation {
             .map_or(0.0, |d| d.removed.iter().map(|r| r.mass).sum())
     }
 
+    /// Ids (uint64) of the grains the last step's coupling let go of over the hole, too
+    /// fast for the lattice (`outlet.fast_grains`); empty for other kinds.
+    fn released<'py>(&self, py: Python<'py>) -> Bound<'py, PyAny> {
+        column(py, self.sim.released().to_vec())
+    }
+
     /// The produced-grain log (particles that left through a hole): id (uint64),
     /// time_s, mass_kg, radius_m (n,) and position, velocity (n, 3) where they crossed.
     fn produced<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {

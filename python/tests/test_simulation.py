@@ -213,6 +213,10 @@ def test_sand_production_runs_steps_and_plots(tmp_path):
     log = sim.produced
     assert log["position"].shape == (len(log["id"]), 3)
     assert abs(m0 - sim.particles.mass.sum() - sim.produced_mass) <= 1e-12 * m0
+    # The grains let go of by the coupling in the last step, by id: each is a grain
+    # still in the sample or one produced.
+    known = set(sim.particles.id) | set(log["id"])
+    assert sim.released.dtype == np.uint64 and set(sim.released) <= known
     res = lbdem.run(case, out=str(tmp_path / "sand"))
     ts = res.timeseries(as_frame=False)
     assert ts["produced_mass_kg"][-1] == res.summary["produced_mass_kg"]
