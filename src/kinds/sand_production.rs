@@ -2740,10 +2740,18 @@ fn mach_hint(mach: f64, grain: Option<(u64, f64, f64)>) -> String {
 }
 
 /// The fix for a grain that outran the coupling, `off_axis` and `upstream` (m) from the
-/// hole's centre, of radius `r`, the hole's radius `r_hole`: a grain over the hole is
-/// being ejected through it.
+/// hole's centre, of radius `r`, the hole's radius `r_hole`: a grain over the hole — in
+/// the exit `outlet.fast_grains = "release"` lets go of grains in — is being ejected
+/// through it.
 fn too_fast_hint(off_axis: f64, upstream: f64, r: f64, r_hole: f64) -> String {
-    if off_axis < r_hole + r && upstream < EXIT_DEPTH_RADII * r {
+    let exit = coupling::Exit {
+        centre: Vec3::zeros(),
+        outward: Vec3::x(),
+        radius: r_hole,
+        depth: EXIT_DEPTH_RADII,
+        speed: 0.0,
+    };
+    if exit.contains(&Vec3::new(-upstream, off_axis, 0.0), r) {
         "a grain over the hole was ejected faster than the lattice follows (the cement around it gave way): outlet.fast_grains = \"release\" (the default) lets the fluid let go of such a grain, to leave as produced sand; or a stronger cement (bonds.tensile_strength), a finer lattice.dx or a smaller lattice.tau_min (at τ's floor a grain's Δx a step scales with Δx and with τ − ½); more DEM sub-steps do not help".into()
     } else {
         "a grain inside the sample outran the lattice: a finer lattice.dx or a smaller lattice.tau_min (at τ's floor a grain's Δx a step scales with Δx and with τ − ½), or a stronger cement (bonds.tensile_strength)".into()

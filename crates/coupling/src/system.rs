@@ -320,11 +320,13 @@ impl CoupledSystem {
         for (k, id) in self.start_ids.iter().enumerate() {
             if let Some(i) = p.index_of(*id) {
                 let moved = (p.position[i] - self.start[k]).norm() / dx;
-                let exits = self.exit.is_some_and(|e| {
-                    e.contains(&p.position[i], p.radius[i])
-                        || e.contains(&self.start[k], p.radius[i])
-                });
-                if moved > limit && !exits {
+                let exits = || {
+                    self.exit.is_some_and(|e| {
+                        e.contains(&p.position[i], p.radius[i])
+                            || e.contains(&self.start[k], p.radius[i])
+                    })
+                };
+                if moved > limit && !exits() {
                     return Err(CouplingError::TooFast {
                         id: *id,
                         moved,
