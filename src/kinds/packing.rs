@@ -80,6 +80,9 @@ pub struct BondsSection {
     /// Bond radius multiplier λ; 1.
     #[serde(default = "d_one")]
     pub radius_multiplier: f64,
+    /// Restitution of the bonds' dashpots, in (0, 1]; the grains' (the material's)
+    /// restitution by default. 1: undamped bonds.
+    pub restitution: Option<f64>,
     /// Pairs closer than r₁ + r₂ + gap are bonded (m); 1e-3 × radius_min by default.
     pub gap: Option<f64>,
 }
@@ -121,6 +124,7 @@ impl BondsSection {
             modulus: self.modulus.unwrap_or(default_modulus),
             stiffness_ratio: self.stiffness_ratio,
             radius_multiplier: self.radius_multiplier,
+            restitution: self.restitution,
         }
     }
 
@@ -140,6 +144,15 @@ impl BondsSection {
                 "bonds.modulus",
                 m.to_string(),
                 "must be positive (Pa)".into(),
+            ));
+        }
+        if let Some(e) = self.restitution
+            && !(e > 0.0 && e <= 1.0)
+        {
+            return Err(ctx.invalid(
+                "bonds.restitution",
+                e.to_string(),
+                "must be in (0, 1]: 1 leaves the bonds undamped".into(),
             ));
         }
         Ok(())

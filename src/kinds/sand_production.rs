@@ -700,6 +700,7 @@ fn d_bonds() -> BondsSection {
         modulus: None,
         stiffness_ratio: 2.5,
         radius_multiplier: 1.0,
+        restitution: None,
         gap: None,
     }
 }
@@ -1198,7 +1199,8 @@ impl SandProductionCase {
         let pair = |r1: f64, r2: f64| {
             let mass = |r: f64| m.density * 4.0 / 3.0 * PI * r.powi(3);
             let (m1, m2) = (mass(r1), mass(r2));
-            let springs = dem::bond_springs(&bp, r1, r2, m1, m2, m.restitution);
+            let e = bp.dashpot_restitution(m.restitution);
+            let springs = dem::bond_springs(&bp, r1, r2, m1, m2, e);
             // r²/I = 2.5/m for a solid sphere.
             dem::bond_modes(springs, 1.0 / m1 + 1.0 / m2, 2.5 / m1 + 2.5 / m2)
         };

@@ -334,6 +334,18 @@ fn bad_sand_cases_are_refused_naming_the_key_and_the_fix() {
             && e.contains("use at least"),
         "{e}"
     );
+    // A bond restitution that is not one.
+    let e = error_of(&with(
+        "",
+        &[(
+            "tensile_strength = 5e5",
+            "tensile_strength = 5e5\nrestitution = 1.5",
+        )],
+    ));
+    assert!(
+        e.contains("bonds.restitution") && e.contains("(0, 1]"),
+        "{e}"
+    );
     // Grains too soft for the confining stress.
     let e = error_of(&with("\n[grains]\nyoung = 1e8\n", &[]));
     assert!(e.contains("grains.young") && e.contains("overlap"), "{e}");

@@ -26,6 +26,11 @@ pub struct BondParams {
     pub stiffness_ratio: Real,
     /// Bond radius multiplier λ: `r_b = λ (r₁ + r₂)/2`; 1 by default (the paper's).
     pub radius_multiplier: Real,
+    /// The restitution `e_b` the bonds' dashpots are calibrated to, in (0, 1]; `None`
+    /// (the default) takes the pair's contact restitution. 1 is a bond without
+    /// dashpots, as PFC's bonds are. The dashpots, not the springs, bound the bonded
+    /// sample's DEM step (docs/dem.md, "The bonds' time step").
+    pub restitution: Option<Real>,
 }
 
 impl BondParams {
@@ -37,7 +42,14 @@ impl BondParams {
             modulus,
             stiffness_ratio: 2.5,
             radius_multiplier: 1.0,
+            restitution: None,
         }
+    }
+
+    /// The restitution of the bonds' dashpots between particles whose contact
+    /// restitution is `contact`: [`BondParams::restitution`], else `contact`.
+    pub fn dashpot_restitution(&self, contact: Real) -> Real {
+        self.restitution.unwrap_or(contact)
     }
 
     /// Bond radius `r_b` of radii `r1`, `r2`.
@@ -196,6 +208,7 @@ impl DemSystem {
                 let e = self.pair_table
                     [p.material[i] as usize * self.materials.len() + p.material[j] as usize]
                     .restitution;
+                let e = params.dashpot_restitution(e);
                 let [kn, ks, cn, cs] = bond_springs(params, ri, rj, p.mass[i], p.mass[j], e);
                 self.bonds.push(Bond {
                     normal_damping: cn,

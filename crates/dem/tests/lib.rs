@@ -400,6 +400,76 @@ fn bonded_pair_amplitude(e: Real, fraction: Real, steps: usize) -> Real {
     most
 }
 
+/// A free bonded pair of equal spheres, the grains' contact restitution 0.3 and the
+/// bonds' `bond_e`, set moving apart along its axis at `v`: the relative normal velocity
+/// when the pair is back at its rest length, over `v` (negative: moving together).
+/// The normal mode is a linear oscillator of damping ratio β(e), so that this is −e
+/// of the restitution the dashpots were calibrated to (x = v/ω_d e^{−βωt} sin ω_d t).
+fn bonded_pair_rebound(bond_e: Option<Real>) -> Real {
+    let m = material(1e8, 0.3, 2650.0, 0.3, 0.45);
+    let r = 5e-4;
+    let mut p = Particles::new();
+    p.add(Vec3::zeros(), r, m.density, 0);
+    p.add(Vec3::new(2.0 * r, 0.0, 0.0), r, m.density, 0);
+    let mut sys = DemSystem::new(
+        p,
+        vec![m],
+        vec![],
+        DemParams {
+            dt: 1e-9,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let mut bp = BondParams::new(1e30, 1e9);
+    bp.restitution = bond_e;
+    assert_eq!(sys.bond_touching(&bp, 1e-9), 1);
+    // A thousandth of the normal mode's period: ω² = 2 k_n / m.
+    let kn = bp.modulus * std::f64::consts::PI * r * r / (2.0 * r);
+    let w = (2.0 * kn / sys.particles.mass[0]).sqrt();
+    sys.params.dt = 2.0 * std::f64::consts::PI / w / 1000.0;
+    let v = 1e-3;
+    sys.particles.velocity[1] = Vec3::new(0.5 * v, 0.0, 0.0);
+    sys.particles.velocity[0] = -sys.particles.velocity[1];
+    let rest = 2.0 * r;
+    let state = |s: &DemSystem| {
+        let p = &s.particles;
+        (
+            p.position[1].x - p.position[0].x - rest,
+            p.velocity[1].x - p.velocity[0].x,
+        )
+    };
+    let mut before = state(&sys);
+    for _ in 0..2000 {
+        sys.step();
+        let now = state(&sys);
+        if before.0 > 0.0 && now.0 <= 0.0 {
+            // Back at the rest length between the two steps: interpolate.
+            let t = before.0 / (before.0 - now.0);
+            return (before.1 + t * (now.1 - before.1)) / v;
+        }
+        before = now;
+    }
+    panic!("the pair did not come back to its rest length in two periods");
+}
+
+#[test]
+fn a_bonded_pair_rebounds_with_the_bonds_own_restitution() {
+    for (bond_e, expected) in [
+        (None, 0.3),
+        (Some(1.0), 1.0),
+        (Some(0.9), 0.9),
+        (Some(0.5), 0.5),
+    ] {
+        let rebound = bonded_pair_rebound(bond_e);
+        eprintln!("bonds' restitution {bond_e:?}: rebound {rebound:.5} (expected −{expected})");
+        assert!(
+            (rebound + expected).abs() < 2e-3,
+            "bonds' restitution {bond_e:?}: the pair rebounds at {rebound} of its speed, not −{expected}"
+        );
+    }
+}
+
 #[test]
 fn a_bonded_pair_is_stable_just_below_its_critical_step_and_unstable_just_above() {
     for e in [1.0, 0.5] {
