@@ -316,10 +316,18 @@ impl DemSystem {
         }
     }
 
-    /// Advances `n` steps.
+    /// Advances `n` steps, in one visit to the system's thread pool (a visit from
+    /// outside the pool hands the work to its threads and waits to be woken: ~10 µs,
+    /// as long as a small sample's step).
     pub fn run(&mut self, n: u64) {
-        for _ in 0..n {
-            self.step();
+        let steps = |sys: &mut Self| {
+            for _ in 0..n {
+                sys.step_inner();
+            }
+        };
+        match self.pool.clone() {
+            Some(pool) => pool.install(|| steps(self)),
+            None => steps(self),
         }
     }
 
