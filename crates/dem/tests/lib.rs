@@ -326,18 +326,14 @@ fn bonded_pair(sigma: Real) -> DemSystem {
     sys
 }
 
-/// A free bonded pair of equal spheres (restitution `e`) at `fraction` × the critical
-/// step its lone-pair analysis gives, set moving sideways and apart: the largest
-/// distance of sphere 1's contact point from where it was bonded, over `steps`, in units
-/// of the initial relative speed over the shear mode's frequency (the amplitude the
-/// motion starts with), or infinity once that passes 10⁶.
-fn bonded_pair_amplitude(e: Real, fraction: Real, steps: usize) -> Real {
+/// Two free touching spheres of radius `r` (E = 10⁸ Pa, restitution `e`), unbonded, at
+/// a step of 1 ns.
+fn free_pair(e: Real, r: Real) -> DemSystem {
     let m = material(1e8, 0.3, 2650.0, e, 0.45);
-    let r = 5e-4;
     let mut p = Particles::new();
     p.add(Vec3::zeros(), r, m.density, 0);
     p.add(Vec3::new(2.0 * r, 0.0, 0.0), r, m.density, 0);
-    let mut sys = DemSystem::new(
+    DemSystem::new(
         p,
         vec![m],
         vec![],
@@ -346,7 +342,17 @@ fn bonded_pair_amplitude(e: Real, fraction: Real, steps: usize) -> Real {
             ..Default::default()
         },
     )
-    .unwrap();
+    .unwrap()
+}
+
+/// A free bonded pair of equal spheres (restitution `e`) at `fraction` × the critical
+/// step its lone-pair analysis gives, set moving sideways and apart: the largest
+/// distance of sphere 1's contact point from where it was bonded, over `steps`, in units
+/// of the initial relative speed over the shear mode's frequency (the amplitude the
+/// motion starts with), or infinity once that passes 10⁶.
+fn bonded_pair_amplitude(e: Real, fraction: Real, steps: usize) -> Real {
+    let r = 5e-4;
+    let mut sys = free_pair(e, r);
     // Stiff, unbreakable bonds: their step is far below the Rayleigh one.
     let mut bp = BondParams::new(1e30, 1e10);
     bp.stiffness_ratio = 2.5;
@@ -406,21 +412,8 @@ fn bonded_pair_amplitude(e: Real, fraction: Real, steps: usize) -> Real {
 /// The normal mode is a linear oscillator of damping ratio β(e), so that this is −e
 /// of the restitution the dashpots were calibrated to (x = v/ω_d e^{−βωt} sin ω_d t).
 fn bonded_pair_rebound(bond_e: Option<Real>) -> Real {
-    let m = material(1e8, 0.3, 2650.0, 0.3, 0.45);
     let r = 5e-4;
-    let mut p = Particles::new();
-    p.add(Vec3::zeros(), r, m.density, 0);
-    p.add(Vec3::new(2.0 * r, 0.0, 0.0), r, m.density, 0);
-    let mut sys = DemSystem::new(
-        p,
-        vec![m],
-        vec![],
-        DemParams {
-            dt: 1e-9,
-            ..Default::default()
-        },
-    )
-    .unwrap();
+    let mut sys = free_pair(0.3, r);
     let mut bp = BondParams::new(1e30, 1e9);
     bp.restitution = bond_e;
     assert_eq!(sys.bond_touching(&bp, 1e-9), 1);

@@ -14,16 +14,23 @@ pub(crate) struct Pending<'a> {
     pub(crate) slot: u32,
 }
 
-/// Up to `N` pending nodes, collided together as one bundle.
+/// Up to `N` pending nodes, collided together as one bundle. The nodes are written in
+/// place (a node's 38 indices are not built aside and copied in); slots past `len`
+/// hold earlier nodes and are not read.
 pub(crate) struct PendingBundle<'a, const N: usize> {
-    pub(crate) cells: [Option<Pending<'a>>; N],
+    pub(crate) cells: [Pending<'a>; N],
     pub(crate) len: usize,
 }
 
 impl<'a, const N: usize> PendingBundle<'a, N> {
     pub(crate) fn new() -> Self {
         Self {
-            cells: [None; N],
+            cells: [Pending {
+                load: [0; Q],
+                store: [0; Q],
+                special: None,
+                slot: 0,
+            }; N],
             len: 0,
         }
     }
@@ -34,22 +41,34 @@ impl<'a, const N: usize> PendingBundle<'a, N> {
 
     /// Pushes bulk node `x` of the row the offsets belong to; `slot` is its solid cell
     /// (ignored by plain bundles).
+    #[inline(always)]
     pub(crate) fn push_bulk(&mut self, load: &[isize; Q], store: &[isize; Q], x: usize, slot: u32) {
-        let mut p = Pending {
-            load: [0; Q],
-            store: [0; Q],
-            special: None,
-            slot,
-        };
+        let p = &mut self.cells[self.len];
+        p.special = None;
+        p.slot = slot;
         for a in 0..Q {
             p.load[a] = (load[a] + x as isize) as usize;
             p.store[a] = (store[a] + x as isize) as usize;
         }
-        self.push(p);
+        self.len += 1;
     }
 
-    pub(crate) fn push(&mut self, p: Pending<'a>) {
-        self.cells[self.len] = Some(p);
+    /// Pushes special node `sp` of an even (`EVEN`) or odd sweep of a lattice whose
+    /// directions are `n` apart; `slot` is its solid cell (ignored by plain bundles).
+    #[inline(always)]
+    pub(crate) fn push_special<const EVEN: bool>(&mut self, sp: &'a Special, n: usize, slot: u32) {
+        let p = &mut self.cells[self.len];
+        p.special = Some(sp);
+        p.slot = slot;
+        for a in 0..Q {
+            if EVEN {
+                p.load[a] = a * n + sp.idx;
+                p.store[a] = OPP[a] * n + sp.idx;
+            } else {
+                p.load[a] = OPP[a] * n + sp.nbr[OPP[a]];
+                p.store[a] = a * n + sp.nbr[a];
+            }
+        }
         self.len += 1;
     }
 
@@ -70,15 +89,17 @@ impl<'a, const N: usize> PendingBundle<'a, N> {
         if self.len == 0 {
             return;
         }
-        let first = self.cells[0].unwrap();
+        // Unused lanes repeat the first node (their results are not stored).
+        for l in self.len..N {
+            self.cells[l] = self.cells[0];
+        }
         let mut f = [Lanes::<N>::splat(0.0); Q];
         // SAFETY: all indices were computed from the plan and lie inside 19 n; the
         // locations of different nodes are disjoint (module documentation).
         unsafe {
             for a in 0..Q {
                 for l in 0..N {
-                    let c = self.cells[l].as_ref().unwrap_or(&first);
-                    f[a].0[l] = *base.add(c.load[a]);
+                    f[a].0[l] = *base.add(self.cells[l].load[a]);
                 }
             }
             let m = if PSM {
@@ -86,7 +107,7 @@ impl<'a, const N: usize> PendingBundle<'a, N> {
                 let mut b = Lanes::<N>::splat(0.0);
                 let mut v = [Lanes::<N>::splat(0.0); 3];
                 for l in 0..N {
-                    let c = self.cells[l].as_ref().unwrap_or(&first);
+                    let c = &self.cells[l];
                     b.0[l] = *wp.add(c.slot as usize);
                     let vl = *vp.add(c.slot as usize);
                     for d in 0..3 {
@@ -95,7 +116,7 @@ impl<'a, const N: usize> PendingBundle<'a, N> {
                 }
                 let (m, ex) = collide_psm::<N, FORCED, FUSED>(&mut f, &s.rates, s.force, b, v);
                 for l in 0..self.len {
-                    let slot = self.cells[l].unwrap().slot as usize;
+                    let slot = self.cells[l].slot as usize;
                     *psm.exchange.add(slot) = [ex[0].0[l], ex[1].0[l], ex[2].0[l]];
                 }
                 m
@@ -103,7 +124,7 @@ impl<'a, const N: usize> PendingBundle<'a, N> {
                 collide::<N, FORCED, FUSED>(&mut f, &s.rates, s.force)
             };
             for l in 0..self.len {
-                let c = self.cells[l].unwrap();
+                let c = &self.cells[l];
                 match c.special {
                     None => {
                         for a in 0..Q {
@@ -132,7 +153,6 @@ impl<'a, const N: usize> PendingBundle<'a, N> {
                 }
             }
         }
-        self.cells = [None; N];
         self.len = 0;
     }
 }

@@ -169,33 +169,17 @@ pub(crate) unsafe fn plane_kernel<
         }
         let mut cj = 0usize;
         for sp in s.plan.specials_of(row) {
-            let mut p = Pending {
-                load: [0; Q],
-                store: [0; Q],
-                special: Some(sp),
-                slot: 0,
-            };
-            for a in 0..Q {
-                if EVEN {
-                    p.load[a] = a * n + sp.idx;
-                    p.store[a] = OPP[a] * n + sp.idx;
-                } else {
-                    p.load[a] = OPP[a] * n + sp.nbr[OPP[a]];
-                    p.store[a] = a * n + sp.nbr[a];
-                }
-            }
             while cj < cov.len() && (cov[cj] as usize) < sp.idx {
                 cj += 1;
             }
             if cov.get(cj).is_some_and(|&c| c as usize == sp.idx) {
-                p.slot = (cov_first + cj) as u32;
-                pending_psm.push(p);
+                pending_psm.push_special::<EVEN>(sp, n, (cov_first + cj) as u32);
                 if pending_psm.len() == N {
                     // SAFETY: indices come from the plan and lie inside the lattice.
                     unsafe { pending_psm.flush::<EVEN, FORCED, FUSED, true>(base, n, s, &pp) };
                 }
             } else {
-                pending.push(p);
+                pending.push_special::<EVEN>(sp, n, 0);
                 if pending.len() == N {
                     // SAFETY: indices come from the plan and lie inside the lattice.
                     unsafe { pending.flush::<EVEN, FORCED, FUSED, false>(base, n, s, &pp) };
