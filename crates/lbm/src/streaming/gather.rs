@@ -15,8 +15,8 @@ pub(crate) struct Pending<'a> {
 }
 
 /// Up to `N` pending nodes, collided together as one bundle. The nodes are written in
-/// place (a node's 38 indices are not built aside and copied in); slots past `len`
-/// hold earlier nodes and are not read.
+/// place (a node's 38 indices are not built aside and copied in); the slots past
+/// `len` hold earlier nodes until [`PendingBundle::flush`] fills them with the first.
 pub(crate) struct PendingBundle<'a, const N: usize> {
     pub(crate) cells: [Pending<'a>; N],
     pub(crate) len: usize,
