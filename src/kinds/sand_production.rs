@@ -1558,14 +1558,7 @@ impl Kind for SandProductionCase {
             // a step or two later: the fluid lets go of it instead of the run stopping
             // (docs/sand_production.md, "Grains faster than the lattice") — from the
             // speed at which it would drive the pore fluid past the Mach guard.
-            let outlet = &sys.dem.walls[walls.outlet];
-            sys.exit = outlet.hole.map(|(centre, radius)| coupling::Exit {
-                centre,
-                outward: -outlet.normal,
-                radius,
-                depth: EXIT_DEPTH_RADII,
-                speed: self.release_speed(&s.units),
-            });
+            sys.exit = outlet_exit(&sys.dem.walls[walls.outlet], self.release_speed(&s.units));
         }
         let mut model = SandModel {
             case: self.clone(),
@@ -2491,7 +2484,9 @@ impl Model for SandModel {
         };
         let dem = &self.sys.dem;
         let p = &dem.particles;
-        let (Some(i), Some((centre, r_hole))) = (p.index_of(id), dem.walls[self.walls.outlet].hole)
+        let outlet = &dem.walls[self.walls.outlet];
+        let (Some(i), Some((centre, _)), Some(exit)) =
+            (p.index_of(id), outlet.hole, outlet_exit(outlet, 0.0))
         else {
             return err;
         };
@@ -2509,7 +2504,7 @@ impl Model for SandModel {
                 upstream * 1e3,
                 v.norm()
             ),
-            hint: too_fast_hint(off_axis, upstream, p.radius[i], r_hole),
+            hint: too_fast_hint(exit.contains(&p.position[i], p.radius[i])),
         }
     }
 
@@ -2741,19 +2736,23 @@ fn mach_hint(mach: f64, grain: Option<(u64, f64, f64)>) -> String {
     }
 }
 
-/// The fix for a grain that outran the coupling, `off_axis` and `upstream` (m) from the
-/// hole's centre, of radius `r`, the hole's radius `r_hole`: a grain over the hole — in
-/// the exit `outlet.fast_grains = "release"` lets go of grains in — is being ejected
-/// through it.
-fn too_fast_hint(off_axis: f64, upstream: f64, r: f64, r_hole: f64) -> String {
-    let exit = coupling::Exit {
-        centre: Vec3::zeros(),
-        outward: Vec3::x(),
-        radius: r_hole,
+/// The outlet wall's hole seen as the coupling's exit (the zone
+/// `outlet.fast_grains = "release"` lets go of grains in, at `speed`); `None` without a
+/// hole.
+fn outlet_exit(outlet: &dem::Wall, speed: f64) -> Option<coupling::Exit> {
+    outlet.hole.map(|(centre, radius)| coupling::Exit {
+        centre,
+        outward: -outlet.normal,
+        radius,
         depth: EXIT_DEPTH_RADII,
-        speed: 0.0,
-    };
-    if exit.contains(&Vec3::new(-upstream, off_axis, 0.0), r) {
+        speed,
+    })
+}
+
+/// The fix for a grain that outran the coupling, `over_hole` when it was in the
+/// outlet's exit ([`outlet_exit`]): then it is being ejected through the hole.
+fn too_fast_hint(over_hole: bool) -> String {
+    if over_hole {
         "a grain over the hole was ejected faster than the lattice follows (the cement around it gave way): outlet.fast_grains = \"release\" (the default) lets the fluid let go of such a grain, to leave as produced sand; or a stronger cement (bonds.tensile_strength), a finer lattice.dx or a smaller lattice.tau_min (at τ's floor a grain's Δx a step scales with Δx and with τ − ½); more DEM sub-steps do not help".into()
     } else {
         "a grain inside the sample outran the lattice: a finer lattice.dx or a smaller lattice.tau_min (at τ's floor a grain's Δx a step scales with Δx and with τ − ½), or a stronger cement (bonds.tensile_strength)".into()
@@ -2776,14 +2775,27 @@ fn prepared_from_json(text: &str) -> Result<Map<String, Value>, RunError> {
 
 #[cfg(test)]
 mod tests {
-    use super::{mach_hint, prepared_from_json, prepared_to_json, too_fast_hint};
+    use super::{mach_hint, outlet_exit, prepared_from_json, prepared_to_json, too_fast_hint};
+    use dem::math::Vec3;
     use serde_json::{Map, json};
 
     #[test]
     fn a_grain_that_outran_the_coupling_over_the_hole_is_told_as_ejected() {
+        // An outlet plane x = 0.01 m facing −x with a hole of 2 mm radius at (0.01, 0, 0),
+        // and a grain of radius 0.54 mm `off_axis` and `upstream` (m) of the hole's centre.
+        let mut outlet = dem::Wall::new(
+            Vec3::new(0.01, 0.0, 0.0),
+            -Vec3::x(),
+            dem::Material::rigid(),
+        );
+        outlet.hole = Some((Vec3::new(0.01, 0.0, 0.0), 2e-3));
+        let exit = outlet_exit(&outlet, 0.0).unwrap();
+        let hint = |off_axis: f64, upstream: f64| {
+            too_fast_hint(exit.contains(&Vec3::new(0.01 - upstream, off_axis, 0.0), 5.4e-4))
+        };
         // The grain of examples/sand_production_from_sample.toml at 0.7 of the bonds'
         // critical step (docs/dem.md): 0.12 mm off the axis, 0.45 mm upstream.
-        let over = too_fast_hint(1.2e-4, 4.5e-4, 5.4e-4, 2e-3);
+        let over = hint(1.2e-4, 4.5e-4);
         assert!(
             over.contains("ejected") && over.contains("bonds.tensile_strength"),
             "{over}"
@@ -2793,7 +2805,7 @@ mod tests {
             "{over}"
         );
         for (off_axis, upstream) in [(3e-3, 4.5e-4), (1e-4, 5e-3)] {
-            let inside = too_fast_hint(off_axis, upstream, 5.4e-4, 2e-3);
+            let inside = hint(off_axis, upstream);
             assert!(
                 !inside.contains("ejected") && inside.contains("lattice.dx"),
                 "{inside}"

@@ -310,10 +310,7 @@ impl DemSystem {
 
     /// Advances one step.
     pub fn step(&mut self) {
-        match self.pool.clone() {
-            Some(pool) => pool.install(|| self.step_inner()),
-            None => self.step_inner(),
-        }
+        self.run(1);
     }
 
     /// Advances `n` steps, in one visit to the system's thread pool (a visit from
