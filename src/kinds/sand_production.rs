@@ -1373,6 +1373,20 @@ impl SandProductionCase {
             None,
         );
         d.push("drag / bond strength", None, Some(drag / strength));
+        // The drawdown over the sample against the cement: what decides whether the
+        // flow breaks the sample (docs/sand_production.md, "The paper's trends at a
+        // drawdown near the cement's strength").
+        let drawdown = grad_p * s.sample_length;
+        d.push(
+            "drawdown over the sample (Kozeny–Carman)",
+            Some((drawdown, "Pa")),
+            None,
+        );
+        d.push(
+            "drawdown / cementation strength",
+            None,
+            Some(drawdown / bp.tensile_strength),
+        );
         d.push(
             "confining stress / cementation strength",
             None,

@@ -254,6 +254,90 @@ fn stiff_bonds_prepare_and_inject_at_the_step_they_allow() {
     assert_eq!(s["interrupted"], false);
 }
 
+/// The paper's central claim at a small size (its Figs. 11 and 12), where the flow can
+/// decide: `examples/sand_production_drawdown.toml`, a weakly cemented sample at a
+/// shallow confinement with a viscous oil, whose pressure drop over the sample is of
+/// the order of the cement's strength. With everything else the same, a ten times
+/// higher rate produces more sand over the same time (bonds broken by the flow in
+/// tension and shear), and a ten times stronger cement less. The drawdown each run
+/// measured is asserted too, so that the test says in what regime it holds (at the
+/// paper's brine and rates it is ~10⁻⁴ of the cement, and the rate changes nothing:
+/// docs/sand_production.md, "The paper's trends at a small size").
+#[test]
+fn at_a_drawdown_near_the_cements_strength_more_rate_gives_more_sand_and_more_cement_less() {
+    let _io = crate::io_lock();
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let example =
+        std::fs::read_to_string(root.join("examples/sand_production_drawdown.toml")).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let run = |name: &str, rate: &str, strength: &str| {
+        let mut text = example.clone();
+        for (a, b) in [
+            ("rate = 1.25e-6", format!("rate = {rate}")),
+            (
+                "tensile_strength = 8e4",
+                format!("tensile_strength = {strength}"),
+            ),
+            ("duration = 0.05", "duration = 0.03".into()),
+            (
+                "permeability_every = 0",
+                "permeability_every = 0\nnetwork = false\nparaview = false".into(),
+            ),
+        ] {
+            assert!(text.contains(a), "{a}");
+            text = text.replace(a, &b);
+        }
+        let out = dir.path().join(name);
+        let s = crate::run_in(&Case::parse(&text, None).unwrap(), &out, 2);
+        let h5 = hdf5::File::open(out.join("results.h5")).unwrap();
+        let dp = h5
+            .dataset("timeseries/pressure_drop_pa")
+            .unwrap()
+            .read_raw::<f64>()
+            .unwrap();
+        // The drawdown once the flow is on: the mean of the rows after the first.
+        let drawdown = dp[1..].iter().sum::<f64>() / (dp.len() - 1) as f64;
+        let n = |k: &str| s[k].as_f64().unwrap_or_else(|| panic!("{k}: {:?}", s[k]));
+        let (produced, broken) = (n("produced_count"), n("broken_bonds"));
+        let ratio = drawdown / strength.parse::<f64>().unwrap();
+        eprintln!(
+            "{name}: Q = {rate} m³/s, σ_max = {strength} Pa: {produced} grains produced, {broken} bonds broken ({} in tension), drawdown {drawdown:.0} Pa = {ratio:.2} σ_max; {} bonds broken and {} grains lost in the preparation",
+            s["broken_bonds_tension"], s["preparation_broken_bonds"], s["preparation_lost_grains"]
+        );
+        // The sample is intact when the fluid comes on: what follows is the flow's.
+        assert_eq!(s["preparation_broken_bonds"], 0, "{name}");
+        assert_eq!(s["preparation_lost_grains"], 0, "{name}");
+        (produced, broken, ratio)
+    };
+    let (base, base_broken, base_ratio) = run("weak, high rate", "1.25e-6", "8e4");
+    let (slow, slow_broken, slow_ratio) = run("weak, a tenth of the rate", "1.25e-7", "8e4");
+    let (strong, strong_broken, _) = run("ten times the cement", "1.25e-6", "8e5");
+    // The regime: the drawdown exceeds the weak cement at the high rate, and is a
+    // fraction of it at the low one.
+    assert!(base_ratio > 1.0, "drawdown {base_ratio} σ_max");
+    assert!(slow_ratio < 0.3, "drawdown {slow_ratio} σ_max");
+    // More rate, more sand; more cement, less. The margins are grains: the two quiet
+    // runs produce at most the loose grain or two over the hole.
+    assert!(
+        base >= slow + 5.0,
+        "{base} grains at the high rate, {slow} at the low"
+    );
+    assert!(
+        base >= strong + 5.0,
+        "{base} grains with the weak cement, {strong} with the strong"
+    );
+    // The flow broke the weak sample's bonds; it breaks (next to) none of the others.
+    assert!(base_broken >= 20.0, "{base_broken} bonds broken");
+    assert!(
+        slow_broken <= base_broken / 10.0,
+        "{slow_broken} against {base_broken}"
+    );
+    assert!(
+        strong_broken <= base_broken / 10.0,
+        "{strong_broken} against {base_broken}"
+    );
+}
+
 /// `outlet.opens = "bonded"`: the hole opens once the sample is cemented, and the
 /// release of its stored stress over the hole happens in the damped bonded settling,
 /// not in the injection (where, before 2026-12-20, it stopped the run in its first
