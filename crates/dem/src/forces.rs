@@ -248,9 +248,9 @@ impl DemSystem {
                     if candidates & (1 << w) == 0 {
                         continue;
                     }
-                    let s = wall.distance(&x);
-                    let overlap = r - s;
-                    if overlap <= 0.0 || wall.in_hole(&x) {
+                    // The plane, or over a hole its rim.
+                    let (n, overlap) = wall.contact(&x, r);
+                    if overlap <= 0.0 {
                         if was & (1 << w) != 0 {
                             springs[w] = Vec3::zeros();
                             wout[w] = (Vec3::zeros(), 0.0);
@@ -258,7 +258,6 @@ impl DemSystem {
                         continue;
                     }
                     now |= 1 << w;
-                    let n = wall.normal;
                     let vc = velocity[i] + angular_velocity[i].cross(&(-n * r)) - wall.velocity;
                     let k = Coefficients::new(&wall_table[w * nmat + material[i] as usize], r, m);
                     let input = ContactInput {
@@ -340,7 +339,8 @@ impl DemSystem {
     }
 
     /// The largest overlap of a sphere with a sphere (unbonded pairs) or with a wall
-    /// (outside its hole), from the current positions (m); 0 when nothing touches.
+    /// (its plane, or over its hole its rim), from the current positions (m); 0 when
+    /// nothing touches.
     pub fn max_overlap(&self) -> Real {
         let p = &self.particles;
         let mut most: Real = 0.0;
@@ -349,17 +349,16 @@ impl DemSystem {
         }
         for wall in &self.walls {
             for i in 0..p.len() {
-                if !wall.in_hole(&p.position[i]) {
-                    most = most.max(p.radius[i] - wall.distance(&p.position[i]));
-                }
+                most = most.max(wall.contact(&p.position[i], p.radius[i]).1);
             }
         }
         most
     }
 
     /// The largest overlap relative to the smaller radius of the pair (unbonded pairs),
-    /// or to the sphere's radius against a wall it is in front of (outside the wall's
-    /// hole): `(δ / r, particle id, what it overlaps)`; `None` when nothing touches.
+    /// or to the sphere's radius against a wall it is in front of (or against the rim
+    /// of the wall's hole): `(δ / r, particle id, what it overlaps)`; `None` when
+    /// nothing touches.
     pub fn worst_overlap(&self) -> Option<(Real, u64, Touching)> {
         let p = &self.particles;
         let mut worst: Option<(Real, u64, Touching)> = None;
@@ -378,10 +377,9 @@ impl DemSystem {
         for (k, wall) in self.walls.iter().enumerate() {
             for i in 0..p.len() {
                 let x = &p.position[i];
-                let gap = wall.distance(x);
-                if gap >= 0.0 && !wall.in_hole(x) {
+                if wall.distance(x) >= 0.0 || wall.in_hole(x) {
                     see(
-                        (p.radius[i] - gap) / p.radius[i],
+                        wall.contact(x, p.radius[i]).1 / p.radius[i],
                         p.id[i],
                         Touching::Wall(k),
                     );
@@ -419,8 +417,8 @@ impl DemSystem {
         }
         for (w, wall) in self.walls.iter().enumerate() {
             for i in 0..p.len() {
-                let d = p.radius[i] - wall.distance(&p.position[i]);
-                if d > 0.0 && !wall.in_hole(&p.position[i]) {
+                let d = wall.contact(&p.position[i], p.radius[i]).1;
+                if d > 0.0 {
                     let kn = 4.0 / 3.0
                         * self.wall_table[w * nm + p.material[i] as usize].e_star
                         * p.radius[i].sqrt();

@@ -47,7 +47,8 @@ pub struct Wall {
     /// Servo control, if any.
     pub servo: Option<Servo>,
     /// A circular hole: centre on the plane (m) and radius (m); spheres whose centre
-    /// is within the hole's circle do not touch the wall and leave when they cross it.
+    /// is within the hole's circle touch only its rim ([`Wall::contact`]) and leave
+    /// when their centre crosses the plane.
     pub hole: Option<(Vec3, Real)>,
     /// Force the particles exerted on the wall in the last step (N).
     pub force: Vec3,
@@ -91,6 +92,40 @@ impl Wall {
     #[inline]
     pub fn distance(&self, x: &Vec3) -> Real {
         (x - self.point).dot(&self.normal)
+    }
+
+    /// The contact of a sphere of radius `r` centred at `x` with the wall: the unit
+    /// normal from the wall towards the sphere and the overlap (positive when they
+    /// touch, else minus the gap). Outside its hole the wall is its plane. Over the
+    /// hole it is the hole's rim, an edge: the nearest point of the circle, so that a
+    /// sphere straddling the rim is pushed off the edge, and the contact is continuous
+    /// with the plane's at the circle. (Until 2026-12-25 a sphere over the hole touched
+    /// nothing, and one that drifted out across the circle after its centre had come
+    /// within `r` of the plane met the plane at once with all that overlap — up to its
+    /// radius —, and was thrown off at up to ~100 m/s: docs/dem.md.)
+    #[inline]
+    pub fn contact(&self, x: &Vec3, r: Real) -> (Vec3, Real) {
+        let s = self.distance(x);
+        if let Some((c, radius)) = self.hole {
+            let d = x - c;
+            let lateral = d - self.normal * d.dot(&self.normal);
+            let rho2 = lateral.norm_squared();
+            if rho2 < radius * radius {
+                if s >= r {
+                    return (self.normal, r - s);
+                }
+                let rho = rho2.sqrt();
+                if rho == 0.0 {
+                    // On the axis: the whole rim at one distance, its push along the
+                    // normal.
+                    return (self.normal, r - (radius * radius + s * s).sqrt());
+                }
+                let e = d - lateral * (radius / rho);
+                let dist = e.norm();
+                return (e / dist, r - dist);
+            }
+        }
+        (self.normal, r - s)
     }
 
     /// Whether `x` projects into the hole.

@@ -825,6 +825,59 @@ fn particles_leave_only_through_the_outlet_hole() {
     );
 }
 
+/// A sphere over a hole, its centre within its radius of the plane (0.4 r), drifts
+/// outward towards the rim: the rim is an edge, which turns it back elastically, its
+/// energy kept (no damping, no friction) and never faster than it came. Before the rim
+/// was an edge the sphere touched nothing over the hole, crossed the circle and met
+/// the plane there with an overlap of 0.6 r at once: a kick of tens of m/s at this
+/// stiffness (docs/dem.md).
+#[test]
+fn a_sphere_drifting_into_the_rim_of_a_hole_is_turned_back_by_the_edge() {
+    let m = material(1e8, 0.3, 2650.0, 1.0, 0.0);
+    let r = 5e-4;
+    let hole = 2.0 * r;
+    let v0 = 0.05;
+    let mut p = Particles::new();
+    // 1.2 r inside the circle, 0.4 r above the plane: 1.26 r from the edge.
+    p.add(Vec3::new(hole - 1.2 * r, 0.0, 0.4 * r), r, m.density, 0);
+    p.velocity[0] = Vec3::new(v0, 0.0, 0.0);
+    let mut outlet = Wall::new(Vec3::zeros(), Vec3::z(), m);
+    outlet.hole = Some((Vec3::zeros(), hole));
+    let dt = 0.05 * p.rayleigh_time_step(&[m]);
+    let mut sys = DemSystem::new(
+        p,
+        vec![m],
+        vec![outlet],
+        DemParams {
+            dt,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let e0 = sys.total_energy();
+    let (mut touched, mut fastest, mut furthest): (bool, Real, Real) = (false, 0.0, 0.0);
+    // Until it is back where it started: 2 × 0.26 r at v₀, and the contact.
+    let steps = (2.0 * 0.3 * r / v0 / dt) as usize;
+    for _ in 0..steps {
+        sys.step();
+        touched |= sys.walls[0].normal_force().abs() > 0.0 || sys.potential_energy() > 0.0;
+        fastest = fastest.max(sys.particles.velocity[0].norm());
+        furthest = furthest.max(sys.particles.position[0].x);
+    }
+    let (e1, v) = (sys.total_energy(), sys.particles.velocity[0]);
+    eprintln!(
+        "rim: energy {e0:.6e} → {e1:.6e} J, fastest {fastest:.6} m/s, furthest x = {:.3} r, velocity now {v:?}",
+        furthest / r
+    );
+    assert_eq!(sys.particles.len(), 1);
+    assert!(touched, "the sphere never touched the rim");
+    assert!(((e1 - e0) / e0).abs() < 1e-3, "energy {e0} → {e1}");
+    assert!(fastest <= v0 * 1.0005, "fastest {fastest} m/s against {v0}");
+    assert!(furthest < hole, "it crossed the circle: x = {furthest}");
+    // Turned back: towards the axis, and pushed up off the edge.
+    assert!(v.x < 0.0 && v.z > 0.0, "velocity {v:?}");
+}
+
 #[test]
 fn results_are_bitwise_identical_on_one_and_two_threads() {
     let run = |threads: usize| {
