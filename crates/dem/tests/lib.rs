@@ -773,6 +773,24 @@ fn servo_wall_holds_the_target_stress() {
     );
 }
 
+/// The particles `p` of material `m` over the plane z = 0 with a hole of radius `hole`
+/// at the origin, stepped at `safety` times the Rayleigh step.
+fn over_outlet(p: Particles, m: Material, hole: Real, safety: Real) -> DemSystem {
+    let mut outlet = Wall::new(Vec3::zeros(), Vec3::z(), m);
+    outlet.hole = Some((Vec3::zeros(), hole));
+    let dt = safety * p.rayleigh_time_step(&[m]);
+    DemSystem::new(
+        p,
+        vec![m],
+        vec![outlet],
+        DemParams {
+            dt,
+            ..Default::default()
+        },
+    )
+    .unwrap()
+}
+
 #[test]
 fn energy_is_conserved_without_damping_or_friction() {
     let mut sys = boxed(4, 1.0, 0.0, 0.0, None);
@@ -798,19 +816,8 @@ fn particles_leave_only_through_the_outlet_hole() {
     for v in p.velocity.iter_mut() {
         *v = Vec3::new(0.0, 0.0, -0.5);
     }
-    let mut outlet = Wall::new(Vec3::zeros(), Vec3::z(), m);
-    outlet.hole = Some((Vec3::zeros(), 2.0 * r));
-    let dt = 0.1 * p.rayleigh_time_step(&[m]);
-    let mut sys = DemSystem::new(
-        p,
-        vec![m],
-        vec![outlet],
-        DemParams {
-            dt,
-            ..Default::default()
-        },
-    )
-    .unwrap();
+    let mut sys = over_outlet(p, m, 2.0 * r, 0.1);
+    let dt = sys.params.dt;
     sys.run((4.0 * r / 0.5 / dt) as u64 * 3);
     assert_eq!(sys.removed.len(), 1);
     assert_eq!(sys.removed[0].id, 0);
@@ -841,19 +848,8 @@ fn a_sphere_drifting_into_the_rim_of_a_hole_is_turned_back_by_the_edge() {
     // 1.2 r inside the circle, 0.4 r above the plane: 1.26 r from the edge.
     p.add(Vec3::new(hole - 1.2 * r, 0.0, 0.4 * r), r, m.density, 0);
     p.velocity[0] = Vec3::new(v0, 0.0, 0.0);
-    let mut outlet = Wall::new(Vec3::zeros(), Vec3::z(), m);
-    outlet.hole = Some((Vec3::zeros(), hole));
-    let dt = 0.05 * p.rayleigh_time_step(&[m]);
-    let mut sys = DemSystem::new(
-        p,
-        vec![m],
-        vec![outlet],
-        DemParams {
-            dt,
-            ..Default::default()
-        },
-    )
-    .unwrap();
+    let mut sys = over_outlet(p, m, hole, 0.05);
+    let dt = sys.params.dt;
     let e0 = sys.total_energy();
     let (mut touched, mut fastest, mut furthest): (bool, Real, Real) = (false, 0.0, 0.0);
     // Until it is back where it started: 2 × 0.26 r at v₀, and the contact.
