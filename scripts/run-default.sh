@@ -1,20 +1,27 @@
 #!/usr/bin/env bash
 # README command 1: set up the build environment, build everything in release mode and
 # run the main job — the sand-production case, small default size — into out/default/
-# and print what was produced.
+# (and the drawdown example into out/drawdown/) and print what was produced.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 cargo build --release --locked
+# The small default at the paper's brine and rates, then the same kind where the
+# pressure drop over the sample is of the order of the cement's strength, so that the
+# flow breaks the sample and grains leave (docs/sand_production.md).
 ./target/release/lbdem check examples/sand_production.toml
 ./target/release/lbdem run examples/sand_production.toml --out out/default --force
+./target/release/lbdem run examples/sand_production_drawdown.toml --out out/drawdown --force
 .venv/bin/python - <<'PY'
 import json
-s = json.load(open("out/default/summary.json"))
-print(f"\nsand produced in {s['simulated_time_s']:.3f} s of injection: "
-      f"{s['produced_mass_kg']:.3e} kg ({s['produced_count']} grains); "
-      f"{s['broken_bonds']} of {s['bond_count']} bonds broken "
-      f"({s['broken_bonds_tension']} tension, {s['broken_bonds_shear']} shear); "
-      f"porosity {s['initial_porosity']:.3f} -> {s['final_porosity']:.3f}. "
-      "Results in out/default/ (docs/output.md).")
+for out, what in [("out/default", "the small default, the paper's brine and rates"),
+                  ("out/drawdown", "at a drawdown near the cement's strength")]:
+    s = json.load(open(f"{out}/summary.json"))
+    print(f"\n{what}: sand produced in {s['simulated_time_s']:.3f} s of injection: "
+          f"{s['produced_mass_kg']:.3e} kg ({s['produced_count']} grains); "
+          f"{s['broken_bonds']} of {s['bond_count']} bonds broken "
+          f"({s['broken_bonds_tension']} tension, {s['broken_bonds_shear']} shear; "
+          f"{s['preparation_broken_bonds']} more in the preparation); "
+          f"porosity {s['initial_porosity']:.3f} -> {s['final_porosity']:.3f}. "
+          f"Results in {out}/ (docs/output.md).")
 PY
