@@ -7,8 +7,8 @@ paper's trends at a drawdown near the cement's strength").
 
     python3 examples/python/sand_trends.py [out/sand_trends]
 
-Nine runs of the tiny sample (the example is in all three series), about a minute each
-on 2 cores. Each prints what it produced, the bonds the flow broke and the drawdown it
+Nine runs of the tiny sample (the example is in all three series), 7 minutes in all on
+2 cores. Each prints what it produced, the bonds the flow broke and the drawdown it
 measured against the cement.
 """
 
