@@ -37,22 +37,45 @@ output_interval = 0.0004
 "#;
 
 fn with(extra: &str, replace: &[(&str, &str)]) -> String {
-    let mut s = TINY.to_string();
-    for (a, b) in replace {
-        assert!(s.contains(a), "{a}");
-        s = s.replace(a, b);
-    }
+    let mut s = edited(TINY, replace);
     s.push_str(extra);
     s
 }
 
+/// `text` with each `(a, b)` of `replace` replaced (each `a` must be there).
+fn edited(text: &str, replace: &[(&str, &str)]) -> String {
+    let mut s = text.to_string();
+    for (a, b) in replace {
+        assert!(s.contains(a), "{a}");
+        s = s.replace(a, b);
+    }
+    s
+}
+
+/// `examples/sand_production_drawdown.toml` without its network and ParaView files,
+/// edited by `replace`.
+fn drawdown(replace: &[(&str, &str)]) -> String {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let example =
+        std::fs::read_to_string(root.join("examples/sand_production_drawdown.toml")).unwrap();
+    let quiet = edited(
+        &example,
+        &[(
+            "permeability_every = 0",
+            "permeability_every = 0\nnetwork = false\nparaview = false",
+        )],
+    );
+    edited(&quiet, replace)
+}
+
 /// A grain thrown out through the hole faster than the lattice follows (3 m/s; the
 /// coupling follows 0.5 Δx a lattice step, 1.2 m/s here) is let go of by the coupling,
-/// the fluid undisturbed; with `outlet.fast_grains = "stop"` it stays coupled. (Until the hole's rim became an edge, 2026-12-25, the grain then left
-/// through the hole within 4 lattice steps, and with "stop" it drove the pore fluid past
-/// the Mach guard on its way; on today's sample every grain over the hole
-/// has cemented grains between it and the outlet plane, resting on the rim, and the
-/// kicked grain stops against them within a DEM sub-step, so its leaving is asserted by
+/// the fluid undisturbed; with `outlet.fast_grains = "stop"` it stays coupled. (Until
+/// the hole's rim became an edge, 2026-12-25, the grain then left through the hole
+/// within 4 lattice steps, and with "stop" it drove the pore fluid past the Mach guard
+/// on its way; on today's sample every grain over the hole has cemented grains between
+/// it and the outlet plane, resting on the rim, and the kicked grain stops against them
+/// within a DEM sub-step, so its leaving is asserted by
 /// `a_tiny_run_keeps_its_mass_and_loses_grains_only_through_the_hole` instead.)
 #[test]
 fn a_grain_ejected_faster_than_the_lattice_follows_is_let_go_of() {
@@ -88,7 +111,7 @@ fn a_grain_ejected_faster_than_the_lattice_follows_is_let_go_of() {
             "grain {id} {upstream} m upstream"
         );
         p.velocity[i].x = 3.0;
-        let mass = sim.dem().unwrap().particles.len();
+        let count = sim.dem().unwrap().particles.len();
         if stop {
             // It stays coupled. (It stops against the grains in its way within the step,
             // so it no longer drives the pore fluid past the Mach guard, which stopped
@@ -113,7 +136,7 @@ fn a_grain_ejected_faster_than_the_lattice_follows_is_let_go_of() {
         }
         // It is still in the sample or has left through the hole, nowhere else.
         let dem = sim.dem().unwrap();
-        assert_eq!(dem.particles.len() + dem.removed.len(), mass);
+        assert_eq!(dem.particles.len() + dem.removed.len(), count);
         eprintln!(
             "grain {id}, {upstream:.2e} m upstream: removed {:?}",
             dem.removed
@@ -130,20 +153,7 @@ fn a_grain_ejected_faster_than_the_lattice_follows_is_let_go_of() {
 #[test]
 fn a_tiny_run_keeps_its_mass_and_loses_grains_only_through_the_hole() {
     let _io = crate::io_lock();
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
-    let mut text =
-        std::fs::read_to_string(root.join("examples/sand_production_drawdown.toml")).unwrap();
-    for (a, b) in [
-        ("duration = 0.05", "duration = 0.006"),
-        (
-            "permeability_every = 0",
-            "permeability_every = 0\nnetwork = false\nparaview = false",
-        ),
-    ] {
-        assert!(text.contains(a), "{a}");
-        text = text.replace(a, b);
-    }
-    let case = Case::parse(&text, None).unwrap();
+    let case = Case::parse(&drawdown(&[("duration = 0.05", "duration = 0.006")]), None).unwrap();
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");
     let opts = RunOptions {
@@ -298,27 +308,17 @@ fn stiff_bonds_prepare_and_inject_at_the_step_they_allow() {
 #[test]
 fn at_a_drawdown_near_the_cements_strength_more_rate_gives_more_sand_and_more_cement_less() {
     let _io = crate::io_lock();
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
-    let example =
-        std::fs::read_to_string(root.join("examples/sand_production_drawdown.toml")).unwrap();
     let dir = tempfile::tempdir().unwrap();
     let run = |name: &str, rate: &str, strength: &str| {
-        let mut text = example.clone();
-        for (a, b) in [
-            ("rate = 2.5e-6", format!("rate = {rate}")),
-            (
-                "tensile_strength = 8e4",
-                format!("tensile_strength = {strength}"),
-            ),
-            ("duration = 0.05", "duration = 0.03".into()),
-            (
-                "permeability_every = 0",
-                "permeability_every = 0\nnetwork = false\nparaview = false".into(),
-            ),
-        ] {
-            assert!(text.contains(a), "{a}");
-            text = text.replace(a, &b);
-        }
+        let (rate_line, strength_line) = (
+            format!("rate = {rate}"),
+            format!("tensile_strength = {strength}"),
+        );
+        let text = drawdown(&[
+            ("rate = 2.5e-6", &rate_line),
+            ("tensile_strength = 8e4", &strength_line),
+            ("duration = 0.05", "duration = 0.03"),
+        ]);
         let out = dir.path().join(name);
         let s = crate::run_in(&Case::parse(&text, None).unwrap(), &out, 2);
         let h5 = hdf5::File::open(out.join("results.h5")).unwrap();
@@ -565,29 +565,24 @@ fn at_ten_cells_per_diameter_the_relaxed_coupling_keeps_the_sample_still() {
     assert!(relaxed[relaxed.len() - 1] < relaxed[1], "{relaxed:?}");
 }
 
-/// Runs the tiny case with the grains held and `weighting` for 0.5 s, with the
-/// `collision` operator; returns the summary, the mean outflow and inflow over the
-/// second half (kg/s) and the output folder.
+/// Runs the tiny case with the grains held and `weighting` for 0.5 s; returns the
+/// summary, the mean outflow and inflow over the second half (kg/s) and the output
+/// folder.
 fn held_run(
     dir: &std::path::Path,
     weighting: &str,
-    collision: &str,
 ) -> (
     serde_json::Map<String, serde_json::Value>,
     f64,
     f64,
     std::path::PathBuf,
 ) {
-    let lattice = format!("dx = 2.5e-4\ncollision = \"{collision}\"");
     let text = with(
         &format!("\n[coupling]\nweighting = \"{weighting}\"\n"),
-        &[
-            (
-                "duration = 0.004\noutput_interval = 0.0004",
-                "duration = 0.5\noutput_interval = 0.025\nhold_grains = true",
-            ),
-            ("dx = 2.5e-4", lattice.as_str()),
-        ],
+        &[(
+            "duration = 0.004\noutput_interval = 0.0004",
+            "duration = 0.5\noutput_interval = 0.025\nhold_grains = true",
+        )],
     );
     let out = dir.join(weighting);
     let opts = RunOptions {
@@ -631,7 +626,7 @@ fn with_the_grains_held_mass_is_conserved_and_eq22_is_more_permeable_than_the_vo
     let dir = tempfile::tempdir().unwrap();
     let inflow = 1.25e-7 * 1140.0;
     let w = "noble_torczynski";
-    let (s, flux, influx, out) = held_run(dir.path(), w, "trt");
+    let (s, flux, influx, out) = held_run(dir.path(), w);
     eprintln!(
         "{w}: mean outflow {flux} kg/s, inflow {influx} kg/s, Qρ = {inflow}; k = {}",
         s["final_permeability_m2"]
