@@ -85,6 +85,10 @@ pub struct BondsSection {
     pub restitution: Option<f64>,
     /// Pairs closer than r₁ + r₂ + gap are bonded (m); 1e-3 × radius_min by default.
     pub gap: Option<f64>,
+    /// "contact" (the bond replaces the pair's contact; the default) or "parallel"
+    /// (the bond acts beside the frictional contact).
+    #[serde(default)]
+    pub model: dem::BondModel,
 }
 fn d_ratio() -> f64 {
     2.5
@@ -125,6 +129,7 @@ impl BondsSection {
             stiffness_ratio: self.stiffness_ratio,
             radius_multiplier: self.radius_multiplier,
             restitution: self.restitution,
+            model: self.model,
         }
     }
 

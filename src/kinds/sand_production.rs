@@ -702,6 +702,7 @@ fn d_bonds() -> BondsSection {
         radius_multiplier: 1.0,
         restitution: None,
         gap: None,
+        model: dem::BondModel::Contact,
     }
 }
 
@@ -1200,7 +1201,18 @@ impl SandProductionCase {
             let mass = |r: f64| m.density * 4.0 / 3.0 * PI * r.powi(3);
             let (m1, m2) = (mass(r1), mass(r2));
             let e = bp.dashpot_restitution(m.restitution);
-            let springs = dem::bond_springs(&bp, r1, r2, m1, m2, e);
+            let mut springs = dem::bond_springs(&bp, r1, r2, m1, m2, e);
+            if bp.model == dem::BondModel::Parallel {
+                // The Hertz–Mindlin contact beside the bond, linearised where it
+                // carries the confinement, ≈ σ_c (r₁ + r₂)² (as DemSystem::bond_springs_of).
+                let (r_star, m_star) = (r1 * r2 / (r1 + r2), m1 * m2 / (m1 + m2));
+                let k =
+                    dem::contact::Coefficients::new(&dem::PairParams::new(&m, &m), r_star, m_star);
+                let delta = (c.stress * (r1 + r2).powi(2) / k.kn).powf(2.0 / 3.0);
+                springs[0] += 1.5 * k.kn * delta.sqrt();
+                springs[1] += k.kt * delta.sqrt();
+                springs[2] += k.cn * delta.powf(0.25);
+            }
             // r²/I = 2.5/m for a solid sphere.
             dem::bond_modes(springs, 1.0 / m1 + 1.0 / m2, 2.5 / m1 + 2.5 / m2)
         };
@@ -1808,6 +1820,7 @@ impl SandProductionCase {
         let mut sys = packing.system;
         let bonded = imported.is_some_and(ImportedSample::bonded);
         if let Some(i) = imported.filter(|i| i.bonded()) {
+            sys.params.bond_model = s.bonds.model;
             sys.add_bonds(i.sample.bonds.clone())?;
         }
         // Stage 2: the three axes to the confining stress; stage 3, after bonding: the
@@ -2649,6 +2662,7 @@ impl Model for SandModel {
             "tensile_strength_pa".into(),
             json!(self.setup.bonds.tensile_strength),
         );
+        m.insert("bond_model".into(), json!(self.setup.bonds.model));
         m.insert(
             "cells_per_diameter".into(),
             json!(2.0 * self.setup.mean_radius / self.case.lattice.dx),

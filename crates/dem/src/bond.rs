@@ -5,13 +5,31 @@
 //! shear spring rotated with the contact frame, `F_s^b = −k_s^b u_s`, plus viscous
 //! damping calibrated to the pair's restitution. The bond breaks for good when the
 //! tensile force reaches `σ_max S_c` or the shear force `τ_max S_c`, `S_c = π r_b²`,
-//! `r_b = λ (r₁ + r₂)/2`. While intact the bond replaces the Hertz contact of the pair;
+//! `r_b = λ (r₁ + r₂)/2`. While intact the bond replaces the Hertz contact of the pair
+//! ([`BondModel::Contact`], the default) or acts beside it ([`BondModel::Parallel`]);
 //! after a break the pair interacts by Hertz contact only.
 
 use crate::error::DemError;
 use crate::math::{Real, Vec3};
 use crate::rebuild::key;
 use crate::system::DemSystem;
+
+/// How an intact bond and the pair's Hertz–Mindlin contact share the load
+/// (docs/dem.md, "Contact and parallel bonds").
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum BondModel {
+    /// The bond replaces the contact while intact (the paper's contact bond, Eqs. 4–5):
+    /// the pair carries the bond's springs only, made unloaded at bonding, and the
+    /// contact's force is taken over by the bonds as the sample settles.
+    #[default]
+    Contact,
+    /// The bond acts in parallel with the frictional Hertz–Mindlin contact (PFC's
+    /// parallel bond): cement laid around a loaded contact, which keeps its force and
+    /// its Coulomb friction; the bond's springs start unloaded and carry what the pair
+    /// takes on after bonding.
+    Parallel,
+}
 
 /// Strength and stiffness of the bonds of a system.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -31,6 +49,8 @@ pub struct BondParams {
     /// dashpots, as PFC's bonds are. The dashpots, not the springs, bound the bonded
     /// sample's DEM step (docs/dem.md, "The bonds' time step").
     pub restitution: Option<Real>,
+    /// Whether a bond replaces the pair's contact or acts beside it.
+    pub model: BondModel,
 }
 
 impl BondParams {
@@ -43,6 +63,7 @@ impl BondParams {
             stiffness_ratio: 2.5,
             radius_multiplier: 1.0,
             restitution: None,
+            model: BondModel::Contact,
         }
     }
 
@@ -185,8 +206,9 @@ pub struct BreakRecord {
 
 impl DemSystem {
     /// Bonds every pair closer than `r₁ + r₂ + gap` (m) that is not bonded yet; returns
-    /// how many bonds were made.
+    /// how many bonds were made. The system's bonds then follow `params.model`.
     pub fn bond_touching(&mut self, params: &BondParams, gap: Real) -> usize {
+        self.params.bond_model = params.model;
         self.rebuild();
         let p = &self.particles;
         let existing: std::collections::HashSet<(u64, u64)> = self

@@ -3,7 +3,7 @@
 
 use rayon::prelude::*;
 
-use crate::bond::{BreakMode, BreakRecord};
+use crate::bond::{BondModel, BreakMode, BreakRecord};
 use crate::contact::{BondInput, Coefficients, ContactInput, bond_force, hertz_mindlin};
 use crate::math::{Real, Vec3};
 use crate::system::{DemSystem, NO_BOND, PairOut};
@@ -39,6 +39,8 @@ impl DemSystem {
         let (first, second) = (&self.neighbors.first, &self.neighbors.second);
         let coef = &self.pair_coef;
         let bonds = &self.bonds;
+        // An intact bond replaces its pair's contact, or (parallel bonds) acts beside it.
+        let replaces = self.params.bond_model == BondModel::Contact;
         // 1. Contacts.
         let mut rolling_out = std::mem::take(&mut self.pair_rolling);
         let pair_bond = &self.pair_bond;
@@ -49,7 +51,7 @@ impl DemSystem {
                        spring: &mut Vec3|
          -> Vec3 {
             let (i, j) = (i as usize, j as usize);
-            if b != NO_BOND && bonds[b as usize].intact {
+            if replaces && b != NO_BOND && bonds[b as usize].intact {
                 *out = PairOut::default();
                 *spring = Vec3::zeros();
                 return Vec3::zeros();
@@ -317,13 +319,15 @@ impl DemSystem {
         }
     }
 
-    /// The neighbour pairs without an intact bond, with their overlap
-    /// `r_i + r_j − |x_j − x_i|` (negative when apart).
+    /// The neighbour pairs that interact by Hertz contact (without an intact bond, or
+    /// every pair with parallel bonds), with their overlap `r_i + r_j − |x_j − x_i|`
+    /// (negative when apart).
     fn unbonded_pairs(&self) -> impl Iterator<Item = (usize, usize, Real)> + '_ {
         let p = &self.particles;
+        let replaces = self.params.bond_model == BondModel::Contact;
         (0..self.neighbors.first.len()).filter_map(move |k| {
             let b = self.pair_bond[k];
-            if b != NO_BOND && self.bonds[b as usize].intact {
+            if replaces && b != NO_BOND && self.bonds[b as usize].intact {
                 return None;
             }
             let (i, j) = (
@@ -453,10 +457,12 @@ impl DemSystem {
             let o = &self.pair_out[k];
             let bonded = b != NO_BOND && self.bonds[b as usize].intact;
             let (fnorm, ft) = if bonded {
-                let bo = &self.bond_out[b as usize];
+                // The bond's force, with a parallel bond's contact beside it (its
+                // output is zero when the bond replaces the contact).
+                let f = self.bond_out[b as usize].force + o.force;
                 let n = (p.position[j] - p.position[i]).normalize();
-                let fn_ = bo.force.dot(&n);
-                (fn_.abs(), (bo.force - n * fn_).norm())
+                let fn_ = f.dot(&n);
+                (fn_.abs(), (f - n * fn_).norm())
             } else {
                 let n = (p.position[j] - p.position[i]).normalize();
                 let fn_ = o.force.dot(&n);

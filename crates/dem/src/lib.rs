@@ -26,8 +26,8 @@ mod system;
 mod wall;
 
 pub use bond::{
-    BOND_STEP_SAFETY, Bond, BondParams, BreakMode, BreakRecord, bond_modes, bond_springs,
-    critical_step,
+    BOND_STEP_SAFETY, Bond, BondModel, BondParams, BreakMode, BreakRecord, bond_modes,
+    bond_springs, critical_step,
 };
 pub use error::DemError;
 pub use forces::{ContactRecord, Touching};

@@ -64,14 +64,15 @@ impl Operator {
                 let (i, j) = (p.index_of(b.i)?, p.index_of(b.j)?);
                 let d = p.position[j] - p.position[i];
                 let dist = d.norm();
+                let [kn, ks, _, _] = sys.bond_springs_of(b, i, j);
                 (dist > 0.0).then(|| Link {
                     i,
                     j,
                     n: d / dist,
                     ri: p.radius[i],
                     rj: p.radius[j],
-                    kn: b.kn,
-                    ks: b.ks,
+                    kn,
+                    ks,
                 })
             })
             .collect();

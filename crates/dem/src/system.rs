@@ -34,6 +34,10 @@ pub struct DemParams {
     /// torque is reduced by `γ |F| sign(v)` (PFC, YADE's NewtonIntegrator). 0 by default;
     /// used to settle packings quickly, not in dynamic runs.
     pub local_damping: Real,
+    /// Whether an intact bond replaces its pair's contact or acts beside it; set by
+    /// [`DemSystem::bond_touching`].
+    #[serde(default)]
+    pub bond_model: crate::bond::BondModel,
 }
 
 impl Default for DemParams {
@@ -45,6 +49,7 @@ impl Default for DemParams {
             skin: None,
             safety: 0.25,
             local_damping: 0.0,
+            bond_model: crate::bond::BondModel::Contact,
         }
     }
 }
@@ -258,12 +263,44 @@ impl DemSystem {
     /// modes are damped more: a packing's highest mode about twice as much as a lone
     /// pair's (docs/dem.md, "The bonds' time step").
     pub fn bond_damping_per_stiffness(&self) -> Real {
+        let p = &self.particles;
         self.bonds
             .iter()
             .filter(|b| b.intact)
-            .flat_map(|b| [(b.normal_damping, b.kn), (b.shear_damping, b.ks)])
+            .filter_map(|b| Some(self.bond_springs_of(b, p.index_of(b.i)?, p.index_of(b.j)?)))
+            .flat_map(|[kn, ks, cn, cs]| [(cn, kn), (cs, ks)])
             .filter(|&(_, k)| k > 0.0)
             .fold(0.0, |m, (c, k)| m.max(c / k))
+    }
+
+    /// The springs and dashpots `(k_n, k_s, c_n, c_s)` that act on the contact point of
+    /// bond `b` between particles `i` and `j` (indices): the bond's own, and with
+    /// parallel bonds ([`crate::BondModel::Parallel`]) those of the Hertz–Mindlin
+    /// contact beside it, linearised at the current overlap — normal `1.5 k_n √δ` with
+    /// its dashpot `α √(m* k_n) δ^{1/4}`, tangential `8 G* √(R* δ)` — so that the bonds'
+    /// step bounds the pair's whole stiffness.
+    pub(crate) fn bond_springs_of(&self, b: &Bond, i: usize, j: usize) -> [Real; 4] {
+        let own = [b.kn, b.ks, b.normal_damping, b.shear_damping];
+        if self.params.bond_model != crate::bond::BondModel::Parallel {
+            return own;
+        }
+        let p = &self.particles;
+        let (ri, rj) = (p.radius[i], p.radius[j]);
+        let overlap = ri + rj - (p.position[j] - p.position[i]).norm();
+        if overlap <= 0.0 {
+            return own;
+        }
+        let pair = &self.pair_table
+            [p.material[i] as usize * self.materials.len() + p.material[j] as usize];
+        let m_star = p.mass[i] * p.mass[j] / (p.mass[i] + p.mass[j]);
+        let k = crate::contact::Coefficients::new(pair, ri * rj / (ri + rj), m_star);
+        let root = overlap.sqrt();
+        [
+            own[0] + 1.5 * k.kn * root,
+            own[1] + k.kt * root,
+            own[2] + k.cn * root.sqrt(),
+            own[3],
+        ]
     }
 
     /// Gershgorin's bound on the bonded system's highest `ω²` over the bonds' lone-pair
@@ -284,11 +321,8 @@ impl DemSystem {
         for b in self.bonds.iter().filter(|b| b.intact) {
             if let (Some(i), Some(j)) = (p.index_of(b.i), p.index_of(b.j)) {
                 let ((ai, bi), (aj, bj)) = (mobility(i), mobility(j));
-                let (lambda, z) = crate::bond::bond_modes(
-                    [b.kn, b.ks, b.normal_damping, b.shear_damping],
-                    ai + aj,
-                    bi + bj,
-                );
+                let (lambda, z) =
+                    crate::bond::bond_modes(self.bond_springs_of(b, i, j), ai + aj, bi + bj);
                 load[i] += lambda;
                 load[j] += lambda;
                 zeta = zeta.max(z);

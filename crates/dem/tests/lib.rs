@@ -4,7 +4,9 @@
 use std::sync::Arc;
 
 use dem::math::{Real, Vec3};
-use dem::{BondParams, BreakMode, DemParams, DemSystem, Material, Particles, Servo, Wall};
+use dem::{
+    BondModel, BondParams, BreakMode, DemParams, DemSystem, Material, Particles, Servo, Wall,
+};
 
 fn material(young: Real, poisson: Real, density: Real, e: Real, friction: Real) -> Material {
     Material {
@@ -662,6 +664,85 @@ fn a_bond_breaks_in_tension_and_in_shear_at_its_strength() {
         b.shear_force >= f_max && b.shear_force / f_max - 1.0 < 0.005,
         "{} vs {f_max}",
         b.shear_force
+    );
+}
+
+/// Two held spheres of radius 0.5 mm (E = 10⁸ Pa, friction 0.45) pressed together to an
+/// overlap of 1 µm, bonded by `model` with a soft weak bond (σ_max = τ_max = 1 kPa,
+/// E_b = 1 MPa, undamped), then slid apart sideways at 0.1 mm/s until the bond breaks: the pair's
+/// normal force just after bonding, and at the step the bond broke the whole tangential
+/// force on the moving sphere, the bond's shear force and the pair's Hertz normal force.
+fn pressed_bonded_pair_sheared(model: BondModel) -> (Real, Real, Real, Real) {
+    let m = material(1e8, 0.3, 2650.0, 0.5, 0.45);
+    let (r, overlap) = (5e-4, 1e-6);
+    let mut p = Particles::new();
+    p.add(Vec3::zeros(), r, m.density, 0);
+    p.add(Vec3::new(2.0 * r - overlap, 0.0, 0.0), r, m.density, 0);
+    p.fixed[0] = true;
+    p.fixed[1] = true;
+    let dt = 0.1 * p.rayleigh_time_step(&[m]);
+    let mut sys = DemSystem::new(
+        p,
+        vec![m],
+        vec![],
+        DemParams {
+            dt,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let mut bp = BondParams::new(1e3, 1e6);
+    bp.model = model;
+    bp.restitution = Some(1.0); // no dashpot: the bond's force is its springs'
+    assert_eq!(sys.bond_touching(&bp, 1e-9), 1);
+    let normal_at_bonding = sys.particles.force[1].x; // compression pushes sphere 1 to +x
+    sys.particles.velocity[1] = Vec3::new(0.0, 1e-4, 0.0);
+    while sys.breaks.is_empty() {
+        sys.step();
+    }
+    let b = sys.breaks[0];
+    assert_eq!(b.mode, BreakMode::Shear);
+    let x = sys.particles.position[1] - sys.particles.position[0];
+    let n = x / x.norm();
+    let f = sys.particles.force[1];
+    let tangential = (f - n * f.dot(&n)).norm();
+    // Hertz: k_n δ^{3/2}, k_n = 4/3 E* √R*, E* = E / (2 (1 − ν²)), R* = r/2.
+    let e_star = 1e8 / (2.0 * (1.0 - 0.09));
+    let hertz = 4.0 / 3.0 * e_star * (0.5 * r).sqrt() * (2.0 * r - x.norm()).powf(1.5);
+    (normal_at_bonding, tangential, b.shear_force, hertz)
+}
+
+#[test]
+fn a_parallel_bond_keeps_its_pairs_contact_so_that_pressure_adds_friction_to_the_cement() {
+    // The bond replaces the contact: unloaded at bonding, and at the break the pair's
+    // shear resistance is the bond's alone.
+    let (normal, tangential, bond_shear, hertz) = pressed_bonded_pair_sheared(BondModel::Contact);
+    eprintln!(
+        "contact bond: F_n at bonding {normal:.3e} N, F_t at break {tangential:.4e} N (bond {bond_shear:.4e})"
+    );
+    assert!(normal.abs() < 1e-12, "{normal}");
+    assert!(
+        (tangential / bond_shear - 1.0).abs() < 1e-9,
+        "{tangential} vs {bond_shear}"
+    );
+    // Beside the contact: the Hertz force is kept at bonding, and the contact slides
+    // (its spring reaches f_r F_n at 0.36 µm, the bond breaks at 2.5 µm), so at the
+    // break the pair resists with the cement's strength plus Coulomb's f_r F_n.
+    let (normal, tangential, bond_shear, hertz) = pressed_bonded_pair_sheared(BondModel::Parallel);
+    let want = bond_shear + 0.45 * hertz;
+    // The Hertz force at the overlap the pair was bonded at, 1 µm.
+    let hertz0 = 4.0 / 3.0 * 1e8 / 1.82 * (2.5e-4 as Real).sqrt() * (1e-6 as Real).powf(1.5);
+    eprintln!(
+        "parallel bond: F_n at bonding {normal:.4e} N (Hertz {hertz0:.4e}), F_t at break {tangential:.4e} N, τ S_c + f_r F_n {want:.4e}"
+    );
+    assert!((normal / hertz0 - 1.0).abs() < 1e-9, "{normal} vs {hertz0}");
+    assert!(
+        (tangential / want - 1.0).abs() < 1e-3,
+        "{tangential} vs {want}"
+    );
+    assert!(
+        0.45 * hertz > 0.5 * bond_shear,
+        "the friction is a sizeable share"
     );
 }
 
