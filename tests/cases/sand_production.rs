@@ -398,6 +398,41 @@ fn a_hole_opened_after_bonding_releases_the_sample_before_the_injection() {
     assert_eq!(n("steps"), (0.001 / n("dt_s")).ceil(), "{s:#?}");
 }
 
+/// `bonds.model = "parallel"` reaches the DEM: the bonds act beside the contacts, whose
+/// stiffness at 0.8 MPa then enters the bonds' step (more DEM sub-steps than with the
+/// contact bond, which replaces the contacts), and the run is stable.
+#[test]
+fn parallel_bonds_take_the_contacts_stiffness_into_the_dem_step() {
+    let _io = crate::io_lock();
+    let run = |model: &str| {
+        let text = with(
+            "",
+            &[
+                ("duration = 0.004", "duration = 0.001"),
+                ("[bonds]\n", &format!("[bonds]\nmodel = \"{model}\"\n")),
+            ],
+        );
+        crate::run_summary(&Case::parse(&text, None).unwrap())
+    };
+    let (contact, parallel) = (run("contact"), run("parallel"));
+    let n = |s: &serde_json::Map<String, serde_json::Value>, k: &str| s[k].as_f64().unwrap();
+    eprintln!(
+        "sub-steps: contact bonds {}, parallel {}; broken in the settling {} and {} of {}",
+        contact["substeps"],
+        parallel["substeps"],
+        contact["preparation_broken_bonds"],
+        parallel["preparation_broken_bonds"],
+        parallel["bond_count"]
+    );
+    assert_eq!(contact["bond_model"], "contact");
+    assert_eq!(parallel["bond_model"], "parallel");
+    assert!(n(&parallel, "substeps") > 1.2 * n(&contact, "substeps"));
+    for s in [&contact, &parallel] {
+        assert_eq!(s["interrupted"], false);
+        assert_eq!(n(s, "steps"), (0.001 / n(s, "dt_s")).ceil(), "{s:#?}");
+    }
+}
+
 #[test]
 fn bad_sand_cases_are_refused_naming_the_key_and_the_fix() {
     // The sample does not fit in the domain.
