@@ -301,22 +301,26 @@ fn stiff_bonds_prepare_and_inject_at_the_step_they_allow() {
 /// shallow confinement with a viscous oil, whose pressure drop over the sample is of
 /// the order of the cement's strength. With everything else the same, a twenty times
 /// higher rate produces more sand over the same time (bonds broken by the flow in
-/// tension and shear), and a ten times stronger cement less. The drawdown each run
+/// tension and shear), a ten times stronger cement less, and ten times the confinement
+/// less (its cement crushed in the preparation). The drawdown each run
 /// measured is asserted too, so that the test says in what regime it holds (at the
 /// paper's brine and rates it is ~10⁻⁴ of the cement, and the rate changes nothing:
 /// docs/sand_production.md, "The paper's trends at a small size").
 #[test]
-fn at_a_drawdown_near_the_cements_strength_more_rate_gives_more_sand_and_more_cement_less() {
+fn at_a_drawdown_near_the_cements_strength_more_rate_gives_more_sand_and_more_cement_and_confinement_less()
+ {
     let _io = crate::io_lock();
     let dir = tempfile::tempdir().unwrap();
-    let run = |name: &str, rate: &str, strength: &str| {
-        let (rate_line, strength_line) = (
+    let run = |name: &str, rate: &str, strength: &str, stress: &str| {
+        let (rate_line, strength_line, stress_line) = (
             format!("rate = {rate}"),
             format!("tensile_strength = {strength}"),
+            format!("stress = {stress}"),
         );
         let text = drawdown(&[
             ("rate = 2.5e-6", &rate_line),
             ("tensile_strength = 8e4", &strength_line),
+            ("stress = 4e4", &stress_line),
             ("duration = 0.05", "duration = 0.03"),
         ]);
         let out = dir.path().join(name);
@@ -333,17 +337,24 @@ fn at_a_drawdown_near_the_cements_strength_more_rate_gives_more_sand_and_more_ce
         let (produced, broken) = (n("produced_count"), n("broken_bonds"));
         let ratio = drawdown / strength.parse::<f64>().unwrap();
         eprintln!(
-            "{name}: Q = {rate} m³/s, σ_max = {strength} Pa: {produced} grains produced, {broken} bonds broken ({} in tension), drawdown {drawdown:.0} Pa = {ratio:.2} σ_max; {} bonds broken and {} grains lost in the preparation",
+            "{name}: Q = {rate} m³/s, σ_max = {strength} Pa, σ_c = {stress} Pa: {produced} grains produced, {broken} bonds broken ({} in tension), drawdown {drawdown:.0} Pa = {ratio:.2} σ_max; {} bonds broken and {} grains lost in the preparation",
             s["broken_bonds_tension"], s["preparation_broken_bonds"], s["preparation_lost_grains"]
         );
-        // The sample is intact when the fluid comes on: what follows is the flow's.
-        assert_eq!(s["preparation_broken_bonds"], 0, "{name}");
-        assert_eq!(s["preparation_lost_grains"], 0, "{name}");
-        (produced, broken, ratio)
+        let prepared = (n("preparation_broken_bonds"), n("preparation_lost_grains"));
+        (produced, broken, ratio, prepared, n("bond_count"))
     };
-    let (base, base_broken, base_ratio) = run("weak, high rate", "2.5e-6", "8e4");
-    let (slow, slow_broken, slow_ratio) = run("weak, a twentieth of the rate", "1.25e-7", "8e4");
-    let (strong, strong_broken, _) = run("ten times the cement", "2.5e-6", "8e5");
+    let (base, base_broken, base_ratio, base_prep, _) =
+        run("weak, high rate", "2.5e-6", "8e4", "4e4");
+    let (slow, slow_broken, slow_ratio, slow_prep, _) =
+        run("weak, a twentieth of the rate", "1.25e-7", "8e4", "4e4");
+    let (strong, strong_broken, _, strong_prep, _) =
+        run("ten times the cement", "2.5e-6", "8e5", "4e4");
+    let (confined, _, _, confined_prep, bonds) =
+        run("ten times the confinement", "2.5e-6", "8e4", "4e5");
+    // These samples are intact when the fluid comes on: what follows is the flow's.
+    for prep in [base_prep, slow_prep, strong_prep] {
+        assert_eq!(prep, (0.0, 0.0));
+    }
     // The regime: the drawdown exceeds the weak cement at the high rate, and is a
     // fraction of it at the low one.
     assert!(base_ratio > 1.0, "drawdown {base_ratio} σ_max");
@@ -367,6 +378,20 @@ fn at_a_drawdown_near_the_cements_strength_more_rate_gives_more_sand_and_more_ce
     assert!(
         strong_broken <= base_broken / 10.0,
         "{strong_broken} against {base_broken}"
+    );
+    // More confinement, less sand — but not by the paper's friction-held cement: at
+    // five times σ_max the confinement breaks (nearly) every bond in the preparation,
+    // as the stored stress is released over the hole, and the cohesionless sample left
+    // arches over the hole, its grains pressed together by the confinement
+    // (docs/sand_production.md, "The confinement").
+    assert!(
+        confined_prep.0 >= 0.9 * bonds,
+        "{} of {bonds} bonds broken in the preparation",
+        confined_prep.0
+    );
+    assert!(
+        base >= confined + 5.0,
+        "{base} grains at the example's confinement, {confined} at ten times it"
     );
 }
 
