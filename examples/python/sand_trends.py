@@ -1,13 +1,13 @@
 #!/usr/bin/env python3
 """The paper's injection-rate, cementation and confinement studies (its Figs. 11, 12
 and 13) at a small size, where the flow can decide: examples/sand_production_drawdown.toml
-run at four rates, three cementation strengths and four confining stresses, the
+run at four rates, three cementation strengths and six confining stresses, the
 produced sand of each series plotted on one axes (docs/sand_production.md, "The
 paper's trends at a drawdown near the cement's strength").
 
     python3 examples/python/sand_trends.py [out/sand_trends]
 
-Nine runs of the tiny sample (the example is in all three series), 7 minutes in all on
+Eleven runs of the tiny sample (the example is in all three series), 8 minutes in all on
 2 cores. Each prints what it produced, the bonds the flow broke and the drawdown it
 measured against the cement.
 """
@@ -64,8 +64,10 @@ by_strength = [example] + [run(strength=s) for s in strengths[1:]]
 fig = plot.produced_sand(by_strength, [f"σ_max = {s:.3g} Pa" for s in strengths])
 fig.savefig(os.path.join(out, "produced_by_cementation.png"), dpi=150)
 
-stresses = [1e4, 2e4, STRESS, 6e4]
-by_stress = [run(stress=c) for c in stresses[:2]] + [example, run(stress=stresses[3])]
+# From σ_c ≈ σ_max the preparation breaks the cement (docs/sand_production.md, "The
+# confinement"): at 0.2 and 0.4 MPa the sample is cohesionless when the fluid comes on.
+stresses = [1e4, 2e4, STRESS, 6e4, 2e5, 4e5]
+by_stress = [run(stress=c) for c in stresses[:2]] + [example] + [run(stress=c) for c in stresses[3:]]
 fig = plot.produced_sand(by_stress, [f"σ_c = {c:.3g} Pa" for c in stresses])
 fig.savefig(os.path.join(out, "produced_by_confinement.png"), dpi=150)
 print(f"figures in {out}/")
