@@ -303,6 +303,24 @@ def test_a_sand_case_starts_from_a_packing_made_from_a_dict(tmp_path):
         lbdem.Case.from_dict({**sand, "grains": {"count": 50}})
 
 
+def test_parallel_bonds_from_a_dict(tmp_path):
+    sand = {
+        "kind": "sand_production",
+        "domain": {"length": 0.008, "width": 0.005, "sample_length": 0.004,
+                   "outlet_diameter": 0.003},
+        "bonds": {"tensile_strength": 5e5, "model": "parallel"},
+        "injection": {"rate": 1.25e-7},
+        "lattice": {"dx": 2.5e-4},
+        "run": {"duration": 0.0005},
+        "snapshots": {"permeability_every": 0, "network": False, "paraview": False},
+    }
+    res = lbdem.run(sand, tmp_path / "sand", progress=False)
+    assert res.summary["bond_model"] == "parallel"
+    assert res.summary["bond_count"] > 100
+    with pytest.raises(lbdem.CaseError, match="bonds.model"):
+        lbdem.Case.from_dict({**sand, "bonds": {"tensile_strength": 5e5, "model": "glued"}})
+
+
 def test_saturations_side_by_side_give_the_same_curves(tmp_path):
     slit = {"kind": "relative_permeability", "lattice": {"dx": 1e-5},
             "structure": {"type": "slit", "height": 1.6e-4},
