@@ -305,16 +305,18 @@ fn oblique_impact_in_the_sticking_regime_keeps_the_rigid_body_invariants() {
     );
 }
 
-fn bonded_pair(sigma: Real) -> DemSystem {
+/// Two held spheres of radius 0.5 mm (E = 10⁸ Pa, restitution 0.5, friction 0.45)
+/// overlapping by `overlap` (m), unbonded, at 0.1 Rayleigh steps.
+fn held_pair(overlap: Real) -> DemSystem {
     let m = material(1e8, 0.3, 2650.0, 0.5, 0.45);
     let r = 5e-4;
     let mut p = Particles::new();
     p.add(Vec3::zeros(), r, m.density, 0);
-    p.add(Vec3::new(2.0 * r, 0.0, 0.0), r, m.density, 0);
+    p.add(Vec3::new(2.0 * r - overlap, 0.0, 0.0), r, m.density, 0);
     p.fixed[0] = true;
     p.fixed[1] = true;
     let dt = 0.1 * p.rayleigh_time_step(&[m]);
-    let mut sys = DemSystem::new(
+    DemSystem::new(
         p,
         vec![m],
         vec![],
@@ -323,7 +325,11 @@ fn bonded_pair(sigma: Real) -> DemSystem {
             ..Default::default()
         },
     )
-    .unwrap();
+    .unwrap()
+}
+
+fn bonded_pair(sigma: Real) -> DemSystem {
+    let mut sys = held_pair(0.0);
     assert_eq!(sys.bond_touching(&BondParams::new(sigma, 1e8), 1e-9), 1);
     sys
 }
@@ -667,30 +673,13 @@ fn a_bond_breaks_in_tension_and_in_shear_at_its_strength() {
     );
 }
 
-/// Two held spheres of radius 0.5 mm (E = 10⁸ Pa, friction 0.45) pressed together to an
-/// overlap of 1 µm, bonded by `model` with a soft weak bond (σ_max = τ_max = 1 kPa,
+/// The held pair pressed together to an overlap of 1 µm ([`held_pair`]), bonded by `model` with a soft weak bond (σ_max = τ_max = 1 kPa,
 /// E_b = 1 MPa, undamped), then slid apart sideways at 0.1 mm/s until the bond breaks: the pair's
 /// normal force just after bonding, and at the step the bond broke the whole tangential
 /// force on the moving sphere, the bond's shear force and the pair's Hertz normal force.
 fn pressed_bonded_pair_sheared(model: BondModel) -> (Real, Real, Real, Real) {
-    let m = material(1e8, 0.3, 2650.0, 0.5, 0.45);
-    let (r, overlap) = (5e-4, 1e-6);
-    let mut p = Particles::new();
-    p.add(Vec3::zeros(), r, m.density, 0);
-    p.add(Vec3::new(2.0 * r - overlap, 0.0, 0.0), r, m.density, 0);
-    p.fixed[0] = true;
-    p.fixed[1] = true;
-    let dt = 0.1 * p.rayleigh_time_step(&[m]);
-    let mut sys = DemSystem::new(
-        p,
-        vec![m],
-        vec![],
-        DemParams {
-            dt,
-            ..Default::default()
-        },
-    )
-    .unwrap();
+    let r: Real = 5e-4;
+    let mut sys = held_pair(1e-6);
     let mut bp = BondParams::new(1e3, 1e6);
     bp.model = model;
     bp.restitution = Some(1.0); // no dashpot: the bond's force is its springs'
@@ -716,7 +705,7 @@ fn pressed_bonded_pair_sheared(model: BondModel) -> (Real, Real, Real, Real) {
 fn a_parallel_bond_keeps_its_pairs_contact_so_that_pressure_adds_friction_to_the_cement() {
     // The bond replaces the contact: unloaded at bonding, and at the break the pair's
     // shear resistance is the bond's alone.
-    let (normal, tangential, bond_shear, hertz) = pressed_bonded_pair_sheared(BondModel::Contact);
+    let (normal, tangential, bond_shear, _) = pressed_bonded_pair_sheared(BondModel::Contact);
     eprintln!(
         "contact bond: F_n at bonding {normal:.3e} N, F_t at break {tangential:.4e} N (bond {bond_shear:.4e})"
     );
