@@ -1209,9 +1209,9 @@ impl SandProductionCase {
                 let k =
                     dem::contact::Coefficients::new(&dem::PairParams::new(&m, &m), r_star, m_star);
                 let delta = (c.stress * (r1 + r2).powi(2) / k.kn).powf(2.0 / 3.0);
-                springs[0] += 1.5 * k.kn * delta.sqrt();
-                springs[1] += k.kt * delta.sqrt();
-                springs[2] += k.cn * delta.powf(0.25);
+                for (s, b) in springs.iter_mut().zip(k.linearised(delta)) {
+                    *s += b;
+                }
             }
             // r²/I = 2.5/m for a solid sphere.
             dem::bond_modes(springs, 1.0 / m1 + 1.0 / m2, 2.5 / m1 + 2.5 / m2)

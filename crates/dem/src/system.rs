@@ -276,9 +276,9 @@ impl DemSystem {
     /// The springs and dashpots `(k_n, k_s, c_n, c_s)` that act on the contact point of
     /// bond `b` between particles `i` and `j` (indices): the bond's own, and with
     /// parallel bonds ([`crate::BondModel::Parallel`]) those of the Hertz–Mindlin
-    /// contact beside it, linearised at the current overlap — normal `1.5 k_n √δ` with
-    /// its dashpot `α √(m* k_n) δ^{1/4}`, tangential `8 G* √(R* δ)` — so that the bonds'
-    /// step bounds the pair's whole stiffness.
+    /// contact beside it, linearised at the current overlap
+    /// ([`crate::contact::Coefficients::linearised`]), so that the bonds' step bounds the
+    /// pair's whole stiffness.
     pub(crate) fn bond_springs_of(&self, b: &Bond, i: usize, j: usize) -> [Real; 4] {
         let own = [b.kn, b.ks, b.normal_damping, b.shear_damping];
         if self.params.bond_model != crate::bond::BondModel::Parallel {
@@ -293,14 +293,9 @@ impl DemSystem {
         let pair = &self.pair_table
             [p.material[i] as usize * self.materials.len() + p.material[j] as usize];
         let m_star = p.mass[i] * p.mass[j] / (p.mass[i] + p.mass[j]);
-        let k = crate::contact::Coefficients::new(pair, ri * rj / (ri + rj), m_star);
-        let root = overlap.sqrt();
-        [
-            own[0] + 1.5 * k.kn * root,
-            own[1] + k.kt * root,
-            own[2] + k.cn * root.sqrt(),
-            own[3],
-        ]
+        let beside = crate::contact::Coefficients::new(pair, ri * rj / (ri + rj), m_star)
+            .linearised(overlap);
+        std::array::from_fn(|k| own[k] + beside[k])
     }
 
     /// Gershgorin's bound on the bonded system's highest `ω²` over the bonds' lone-pair

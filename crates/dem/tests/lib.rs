@@ -673,10 +673,18 @@ fn a_bond_breaks_in_tension_and_in_shear_at_its_strength() {
     );
 }
 
-/// The held pair pressed together to an overlap of 1 µm ([`held_pair`]), bonded by `model` with a soft weak bond (σ_max = τ_max = 1 kPa,
-/// E_b = 1 MPa, undamped), then slid apart sideways at 0.1 mm/s until the bond breaks: the pair's
-/// normal force just after bonding, and at the step the bond broke the whole tangential
-/// force on the moving sphere, the bond's shear force and the pair's Hertz normal force.
+/// The Hertz force `k_n δ^{3/2}` of the held pair ([`held_pair`]) at overlap `overlap`:
+/// `k_n = 4/3 E* √R*`, `E* = E / (2 (1 − ν²))`, `R* = r/2`.
+fn held_pair_hertz(overlap: Real) -> Real {
+    let e_star = 1e8 / (2.0 * (1.0 - 0.09));
+    4.0 / 3.0 * e_star * (2.5e-4 as Real).sqrt() * overlap.powf(1.5)
+}
+
+/// The held pair pressed together to an overlap of 1 µm ([`held_pair`]), bonded by
+/// `model` with a soft weak bond (σ_max = τ_max = 1 kPa, E_b = 1 MPa, undamped), then
+/// slid apart sideways at 0.1 mm/s until the bond breaks: the pair's normal force just
+/// after bonding, and at the step the bond broke the whole tangential force on the
+/// moving sphere, the bond's shear force and the pair's Hertz normal force.
 fn pressed_bonded_pair_sheared(model: BondModel) -> (Real, Real, Real, Real) {
     let r: Real = 5e-4;
     let mut sys = held_pair(1e-6);
@@ -695,9 +703,7 @@ fn pressed_bonded_pair_sheared(model: BondModel) -> (Real, Real, Real, Real) {
     let n = x / x.norm();
     let f = sys.particles.force[1];
     let tangential = (f - n * f.dot(&n)).norm();
-    // Hertz: k_n δ^{3/2}, k_n = 4/3 E* √R*, E* = E / (2 (1 − ν²)), R* = r/2.
-    let e_star = 1e8 / (2.0 * (1.0 - 0.09));
-    let hertz = 4.0 / 3.0 * e_star * (0.5 * r).sqrt() * (2.0 * r - x.norm()).powf(1.5);
+    let hertz = held_pair_hertz(2.0 * r - x.norm());
     (normal_at_bonding, tangential, b.shear_force, hertz)
 }
 
@@ -720,7 +726,7 @@ fn a_parallel_bond_keeps_its_pairs_contact_so_that_pressure_adds_friction_to_the
     let (normal, tangential, bond_shear, hertz) = pressed_bonded_pair_sheared(BondModel::Parallel);
     let want = bond_shear + 0.45 * hertz;
     // The Hertz force at the overlap the pair was bonded at, 1 µm.
-    let hertz0 = 4.0 / 3.0 * 1e8 / 1.82 * (2.5e-4 as Real).sqrt() * (1e-6 as Real).powf(1.5);
+    let hertz0 = held_pair_hertz(1e-6);
     eprintln!(
         "parallel bond: F_n at bonding {normal:.4e} N (Hertz {hertz0:.4e}), F_t at break {tangential:.4e} N, τ S_c + f_r F_n {want:.4e}"
     );

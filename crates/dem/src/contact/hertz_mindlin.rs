@@ -48,6 +48,20 @@ impl Coefficients {
             rolling: p.rolling_friction * r_star,
         }
     }
+
+    /// The contact linearised at overlap `overlap` (m, > 0), as springs and dashpots
+    /// `(k_n, k_t, c_n, c_t)`: the normal tangent stiffness `dF_n/dδ = 1.5 k_n √δ`, its
+    /// dashpot `α √(m* k_n) δ^{1/4}`, the Mindlin stiffness `8 G* √(R* δ)` and no
+    /// tangential dashpot.
+    pub fn linearised(&self, overlap: Real) -> [Real; 4] {
+        let root = overlap.sqrt();
+        [
+            1.5 * self.kn * root,
+            self.kt * root,
+            self.cn * root.sqrt(),
+            0.0,
+        ]
+    }
 }
 
 /// What the contact law needs of one contact.
