@@ -12,10 +12,14 @@
 //! Then the Shan–Chen two-component step (`lbm::shanchen`) on 128³ with 2 threads:
 //! its node updates per second, the bytes its sweep moves per node update, its
 //! own roofline fraction against the same bandwidth, and its ratio to the
-//! single-phase BGK step measured alongside (goal ≤ 2.5×).
+//! single-phase BGK step measured alongside (goal ≤ 2.5×); then the same step on the
+//! same box holding a simple-cubic array of spheres (cell 32, solid fraction 0.2),
+//! where most fluid nodes are next to a wall — the lattices `benches/palabos/run.sh`
+//! runs Palabos's Shan–Chen code on (docs/performance.md, "Side by side with Palabos").
 //!
 //! Environment: `LBDEM_BENCH_SIZES=128,256` (default), `LBDEM_BENCH_REPS=5`,
-//! `LBDEM_BENCH_TWO=128` (the two-component lattice's edge; 0 skips it). An empty
+//! `LBDEM_BENCH_TWO=128` (the two-component lattice's edge; 0 skips it),
+//! `LBDEM_BENCH_SERIAL=1` (the two-component lattices on one thread too). An empty
 //! `LBDEM_BENCH_SIZES=` runs the two-component comparison alone.
 
 use std::sync::Arc;
@@ -33,14 +37,9 @@ use lbm::{Collision, Geometry, Params, Solver};
 /// the sweep come from cache (a tile of rows behind it), and are not counted.
 const TWO_BYTES_PER_NODE: f64 = (2.0 * 2.0 * 19.0 + 4.0) * 8.0;
 
-/// Two-component MLUPS and the single-phase BGK MLUPS on the same lattice, sampled
-/// alternately, with the bandwidth.
-fn measure_two(
-    n: usize,
-    pool: Arc<rayon::ThreadPool>,
-    stream: &mut Bandwidth,
-    reps: usize,
-) -> (f64, f64, f64) {
+/// The two-component lattice of the bench: periodic `n³`, two layers along x, with the
+/// solid nodes of `solid` (none, or the simple-cubic array of [`sc_array`]).
+fn two_component(n: usize, solid: Vec<bool>, pool: Arc<rayon::ThreadPool>) -> TwoComponent {
     let params = TwoComponentParams {
         tau: [1.0, 1.0],
         g: 0.9,
@@ -49,15 +48,56 @@ fn measure_two(
         forcing: Default::default(),
         relaxation: Default::default(),
     };
-    let cells = n * n * n;
-    let mut two = TwoComponent::new([n, n, n], vec![false; cells], params, |i| {
+    TwoComponent::new([n, n, n], solid, params, |i| {
         if (i % n) < n / 2 {
             [2.04, 0.058]
         } else {
             [0.058, 2.04]
         }
     })
-    .with_pool(pool.clone());
+    .with_pool(pool)
+}
+
+/// A simple-cubic array of spheres filling the periodic `n³` box: unit cells of `cell`
+/// nodes, solid fraction `phi`, a node solid when its centre is inside a sphere (as
+/// `benches/palabos/sc_bench.cpp` builds it).
+fn sc_array(n: usize, cell: usize, phi: f64) -> Vec<bool> {
+    let r = cell as f64 * (3.0 * phi / (4.0 * std::f64::consts::PI)).cbrt();
+    let d = |i: usize| {
+        let c = (i % cell) as f64 + 0.5 - 0.5 * cell as f64;
+        c * c
+    };
+    (0..n * n * n)
+        .map(|i| d(i % n) + d(i / n % n) + d(i / (n * n)) < r * r)
+        .collect()
+}
+
+/// Median MLUPS of the two-component step (all nodes, fluid and solid, counted).
+fn measure_two_alone(mut two: TwoComponent, reps: usize) -> f64 {
+    let cells = two.dims().iter().product::<usize>() as f64;
+    two.step();
+    let mut a = Vec::new();
+    for _ in 0..reps {
+        let t0 = Instant::now();
+        for _ in 0..4 {
+            two.step();
+        }
+        a.push(cells * 4.0 / t0.elapsed().as_secs_f64() / 1e6);
+    }
+    std::hint::black_box(two.mass());
+    median(a)
+}
+
+/// Two-component MLUPS and the single-phase BGK MLUPS on the same lattice, sampled
+/// alternately, with the bandwidth.
+fn measure_two(
+    n: usize,
+    pool: Arc<rayon::ThreadPool>,
+    stream: &mut Bandwidth,
+    reps: usize,
+) -> (f64, f64, f64) {
+    let cells = n * n * n;
+    let mut two = two_component(n, vec![false; cells], pool.clone());
     let mut one = Solver::new(
         Geometry::new(n, n, n),
         Params {
@@ -185,5 +225,33 @@ fn main() {
             "two-component step / single-phase BGK step (same lattice, same run): {:.1}× (single phase {m1:.1} MLUPS; goal ≤ 2.5×)",
             m1 / m2
         );
+        // The same box holding a simple-cubic array of spheres (most fluid nodes next to
+        // a wall run the gathered path), and with `LBDEM_BENCH_SERIAL=1` both lattices
+        // on one thread: the figures `benches/palabos/run.sh` sets beside Palabos's.
+        let (cell, phi) = (32, 0.2);
+        let mut threads = vec![2];
+        if std::env::var("LBDEM_BENCH_SERIAL").is_ok_and(|v| v == "1") {
+            threads.insert(0, 1);
+        }
+        for t in threads {
+            let pool = Arc::new(
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(t)
+                    .build()
+                    .unwrap(),
+            );
+            let solid = sc_array(two, cell, phi);
+            let nsolid = solid.iter().filter(|&&s| s).count();
+            let porous = measure_two_alone(two_component(two, solid, pool.clone()), reps);
+            let layers = if t == 2 {
+                m2
+            } else {
+                measure_two_alone(two_component(two, vec![false; two * two * two], pool), reps)
+            };
+            println!(
+                "two-component {two}³, {t} thread{}: layers {layers:.2} MLUPS; simple-cubic spheres (cell {cell}, solid fraction {phi}, {nsolid} solid nodes) {porous:.2} MLUPS (every node counted)",
+                if t == 1 { "" } else { "s" }
+            );
+        }
     }
 }
