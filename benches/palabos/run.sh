@@ -18,10 +18,16 @@ mkdir -p "$build/obj"
 flags=(-O3 -DNDEBUG -std=c++11 -DPLB_USE_POSIX -w -DTINYXML_ELEMENT=ELEMENT -DTINYXML_TEXT=TEXT
   -I"$palabos/src" -I"$palabos/externalLibraries" -I"$palabos/externalLibraries/Eigen3"
   -I"$palabos/externalLibraries/tinyxml")
-find "$palabos/src" "$palabos/externalLibraries/tinyxml" -name '*.cpp' | while read -r f; do
+jobs=$(nproc)
+n=0
+while read -r f; do
   o="$build/obj/$(echo "${f#"$palabos"/}" | tr / _).o"
-  [ -e "$o" ] || echo "$f $o"
-done | xargs -r -P "$(nproc)" -n 2 sh -c 'g++ "$@" -c "$0" -o "$1"' -- "${flags[@]}" 2>/dev/null || true
+  [ -e "$o" ] && continue
+  g++ "${flags[@]}" -c "$f" -o "$o" &
+  n=$((n + 1))
+  if ((n % jobs == 0)); then wait; fi
+done < <(find "$palabos/src" "$palabos/externalLibraries/tinyxml" -name '*.cpp')
+wait
 g++ "${flags[@]}" benches/palabos/sc_bench.cpp "$build"/obj/*.o -o "$build/sc_bench"
 (cd "$build" && mkdir -p tmp &&
   for dyn in bgk regularized; do
