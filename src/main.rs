@@ -138,6 +138,9 @@ fn main() -> ExitCode {
                 );
                 return ExitCode::FAILURE;
             }
+            for w in c.iter().flat_map(|c| c.derived().warnings) {
+                eprintln!("warning: {w}");
+            }
             let out = match (&resume, out, &case) {
                 (Some(dir), _, _) => dir.clone(),
                 (None, Some(out), _) => out,

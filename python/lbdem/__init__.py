@@ -23,6 +23,7 @@ import json
 import os
 import sys
 import tempfile
+import warnings as _warnings
 from typing import Any, Dict, Mapping, Optional, Sequence, Union
 
 import numpy as np
@@ -103,6 +104,12 @@ class Case:
             for name, si, unit, lattice in self._inner.derived()
         }
 
+    def warnings(self) -> list:
+        """What ``lbdem check`` warns of after its rows: a combination of valid
+        settings seen to go unstable, say, each with its fix (a list of str; empty
+        for most cases). :func:`run` issues them as :class:`UserWarning`."""
+        return list(self._inner.warnings())
+
     def to_toml(self) -> str:
         """The case file's text."""
         return self._inner.to_toml()
@@ -153,6 +160,8 @@ def run(
     `jobs` runs the saturations of a ``relative_permeability`` case side by side,
     sharing the threads (the curves do not depend on it)."""
     inner = None if case is None else _as_case(case)._inner
+    for w in [] if inner is None else inner.warnings():
+        _warnings.warn(w, stacklevel=2)
     if inner is None and not resume:
         raise CaseError("a case is needed (or resume=True to continue the run in out)")
     bar = _NotebookBar() if progress and _in_notebook() else None

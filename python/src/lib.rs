@@ -151,6 +151,11 @@ impl PyCase {
             .collect()
     }
 
+    /// What `lbdem check` warns of after its rows (each with its fix).
+    fn warnings(&self) -> Vec<String> {
+        self.case.derived().warnings
+    }
+
     /// Caps the run at `steps` time steps.
     fn limited(&self, steps: u64) -> PyResult<Self> {
         let mut case = self.case.clone();

@@ -350,3 +350,22 @@ def test_a_viscosity_ratio_needs_the_explicit_forcing(tmp_path):
     sb = 1.0 - s["water_saturation"][0]
     exact = sb**3 + 1.5 * 2.2 * sb * (1.0 - sb * sb)
     assert abs(s["k_ro"][0] - exact) < 0.02 + 0.05 * exact
+
+
+def test_check_warns_of_b_equal_to_gamma_with_trt_near_a_half():
+    sand = {
+        "kind": "sand_production",
+        "domain": {"length": 0.008, "width": 0.005, "sample_length": 0.004,
+                   "outlet_diameter": 0.003},
+        "bonds": {"tensile_strength": 5e5},
+        "injection": {"rate": 1.25e-7},
+        "lattice": {"dx": 2.5e-4},
+        "run": {"duration": 0.0005},
+    }
+    assert lbdem.Case.from_dict(sand).warnings() == []
+    gamma = lbdem.Case.from_dict({**sand, "coupling": {"weighting": "solid_fraction"}})
+    (w,) = gamma.warnings()
+    assert "coupling.weighting" in w and "lattice.magic ≤ 0.1" in w
+    fixed = {**sand, "coupling": {"weighting": "solid_fraction"},
+             "lattice": {"dx": 2.5e-4, "magic": 0.1}}
+    assert lbdem.Case.from_dict(fixed).warnings() == []

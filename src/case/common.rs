@@ -371,6 +371,9 @@ pub struct DerivedEntry {
 pub struct Derived {
     /// The rows, in print order.
     pub entries: Vec<DerivedEntry>,
+    /// What the case may run into although it is valid (a combination seen to be
+    /// unstable, say), each with its fix: printed after the rows as `warning: …`.
+    pub warnings: Vec<String>,
 }
 
 impl Derived {
@@ -432,6 +435,9 @@ impl Derived {
                     .unwrap_or_default();
             let lat = e.lattice.map(fmt_num).unwrap_or_default();
             writeln!(out, "{:<44} {:>26} {:>14}", e.name, si, lat)?;
+        }
+        for w in &self.warnings {
+            writeln!(out, "warning: {w}")?;
         }
         Ok(())
     }

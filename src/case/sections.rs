@@ -3,9 +3,10 @@
 
 use serde::Deserialize;
 
-use super::Context;
+use super::{Context, LatticeSection};
 use crate::error::CaseError;
 use coupling::{SurfacePoint, Weighting};
+use lbm::Collision;
 
 /// `[material]`: the spheres' material (SI). Defaults: quartz sand.
 #[derive(Clone, Debug, Deserialize)]
@@ -327,6 +328,24 @@ impl CouplingSection {
     /// `coupling.force_relaxation`, or the kind's `default` when absent.
     pub fn force_relaxation(&self, default: f64) -> f64 {
         self.force_relaxation.unwrap_or(default)
+    }
+
+    /// A warning when `B = γ` runs with the TRT collision where it has gone unstable:
+    /// close to τ = ½ with the odd moments barely relaxed (docs/sand_production.md,
+    /// "B = γ on the held sample": every held run made at τ ≤ 0.51 with Λ ≥ 3/16 became
+    /// non-finite; Λ = 0.1, Λ = 0.001 and BGK ran, and so did τ = 0.6).
+    pub fn unstable_weighting(&self, lattice: &LatticeSection) -> Option<String> {
+        let Collision::Trt { magic } = lattice.collision() else {
+            return None;
+        };
+        if self.weighting != WeightingName::SolidFraction || lattice.tau > 0.51 || magic <= 0.1 {
+            return None;
+        }
+        Some(format!(
+            "coupling.weighting = \"solid_fraction\" (B = γ) with TRT at τ = {} and lattice.magic = {magic} (odd relaxation time {:.1}) became unstable in every held-sample run made at τ ≤ 0.51 and Λ ≥ 3/16 (docs/sand_production.md, \"B = γ on the held sample\"); set lattice.magic ≤ 0.1, lattice.collision = \"bgk\", or leave coupling.weighting out (Eq. 22)",
+            lattice.tau,
+            0.5 + magic / (lattice.tau - 0.5)
+        ))
     }
 
     /// The coupling crate's weighting.

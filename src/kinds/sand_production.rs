@@ -1430,6 +1430,9 @@ impl SandProductionCase {
             Some((preparation, "s")),
             None,
         );
+        if let Some(w) = self.coupling.unstable_weighting(&lattice) {
+            d.warnings.push(w);
+        }
         d
     }
 }

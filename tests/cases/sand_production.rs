@@ -533,6 +533,36 @@ fn bad_sand_cases_are_refused_naming_the_key_and_the_fix() {
     );
 }
 
+#[test]
+fn b_equal_to_gamma_with_trt_at_its_unstable_taus_is_warned_of_with_the_fix() {
+    let warnings = |extra: &str, replace: &[(&str, &str)]| {
+        Case::parse(&with(extra, replace), None)
+            .unwrap()
+            .derived()
+            .warnings
+    };
+    let gamma = "\n[coupling]\nweighting = \"solid_fraction\"\n";
+    // At τ's floor (0.505) with the default TRT: the held runs made there went unstable.
+    let w = warnings(gamma, &[]);
+    assert_eq!(w.len(), 1, "{w:?}");
+    assert!(
+        w[0].contains("coupling.weighting")
+            && w[0].contains("τ = 0.505")
+            && w[0].contains("lattice.magic ≤ 0.1")
+            && w[0].contains("\"bgk\""),
+        "{}",
+        w[0]
+    );
+    // What ran: a small Λ, BGK, a larger τ, and Eq. 22 (the default).
+    let magic = [("dx = 2.5e-4", "dx = 2.5e-4\nmagic = 0.1")];
+    assert!(warnings(gamma, &magic).is_empty());
+    let bgk = [("dx = 2.5e-4", "dx = 2.5e-4\ncollision = \"bgk\"")];
+    assert!(warnings(gamma, &bgk).is_empty());
+    let tau = [("dx = 2.5e-4", "dx = 2.5e-4\ntau = 0.515")];
+    assert!(warnings(gamma, &tau).is_empty());
+    assert!(warnings("", &[]).is_empty());
+}
+
 /// The lattice step `lbdem check` picks: the τ at which the fastest expected motion (the
 /// flow's estimated peak, or `lattice.grain_speed`) is lattice Mach `max_mach / 3`,
 /// `Mach = u (τ − ½) Δx / (√3 ν)`, not below `lattice.tau_min`.
