@@ -27,6 +27,7 @@ use std::time::Instant;
 
 use testkit::{Bandwidth, median};
 
+use lbdem::structure::{Sphere, voxelize};
 use lbm::shanchen::{TwoComponent, TwoComponentParams};
 use lbm::{Collision, Geometry, Params, Solver};
 
@@ -59,31 +60,39 @@ fn two_component(n: usize, solid: Vec<bool>, pool: Arc<rayon::ThreadPool>) -> Tw
 }
 
 /// A simple-cubic array of spheres filling the periodic `n³` box: unit cells of `cell`
-/// nodes, solid fraction `phi`, a node solid when its centre is inside a sphere (as
-/// `benches/palabos/sc_bench.cpp` builds it).
+/// nodes, solid fraction `phi`, voxelised by `structure::voxelize` (a node solid when
+/// its centre is inside a sphere, as `benches/palabos/sc_bench.cpp` builds it).
 fn sc_array(n: usize, cell: usize, phi: f64) -> Vec<bool> {
-    let r = cell as f64 * (3.0 * phi / (4.0 * std::f64::consts::PI)).cbrt();
-    let d = |i: usize| {
-        let c = (i % cell) as f64 + 0.5 - 0.5 * cell as f64;
-        c * c
-    };
-    (0..n * n * n)
-        .map(|i| d(i % n) + d(i / n % n) + d(i / (n * n)) < r * r)
-        .collect()
+    let radius = cell as f64 * (3.0 * phi / (4.0 * std::f64::consts::PI)).cbrt();
+    let centre = |k: usize| (k as f64 + 0.5) * cell as f64;
+    let per_edge = n / cell;
+    let spheres: Vec<Sphere> = (0..per_edge.pow(3))
+        .map(|k| Sphere {
+            centre: [
+                centre(k % per_edge),
+                centre(k / per_edge % per_edge),
+                centre(k / per_edge.pow(2)),
+            ],
+            radius,
+        })
+        .collect();
+    voxelize(&spheres, [0.0; 3], 1.0, [n, n, n])
 }
 
-/// Median MLUPS of the two-component step (all nodes, fluid and solid, counted).
-fn measure_two_alone(mut two: TwoComponent, reps: usize) -> f64 {
+/// MLUPS of one timed repetition: 4 two-component steps, every node counted.
+fn two_rep(two: &mut TwoComponent) -> f64 {
     let cells = two.dims().iter().product::<usize>() as f64;
-    two.step();
-    let mut a = Vec::new();
-    for _ in 0..reps {
-        let t0 = Instant::now();
-        for _ in 0..4 {
-            two.step();
-        }
-        a.push(cells * 4.0 / t0.elapsed().as_secs_f64() / 1e6);
+    let t0 = Instant::now();
+    for _ in 0..4 {
+        two.step();
     }
+    cells * 4.0 / t0.elapsed().as_secs_f64() / 1e6
+}
+
+/// Median MLUPS of the two-component step alone.
+fn measure_two_alone(mut two: TwoComponent, reps: usize) -> f64 {
+    two.step();
+    let a = (0..reps).map(|_| two_rep(&mut two)).collect();
     std::hint::black_box(two.mass());
     median(a)
 }
@@ -113,11 +122,7 @@ fn measure_two(
     stream.sample(&pool);
     let (mut a, mut b, mut w) = (Vec::new(), Vec::new(), Vec::new());
     for _ in 0..reps {
-        let t0 = Instant::now();
-        for _ in 0..4 {
-            two.step();
-        }
-        a.push(cells as f64 * 4.0 / t0.elapsed().as_secs_f64() / 1e6);
+        a.push(two_rep(&mut two));
         let t0 = Instant::now();
         one.run(10);
         b.push(cells as f64 * 10.0 / t0.elapsed().as_secs_f64() / 1e6);

@@ -138,8 +138,8 @@ fn main() -> ExitCode {
                 );
                 return ExitCode::FAILURE;
             }
-            for w in c.iter().flat_map(|c| c.derived().warnings) {
-                eprintln!("warning: {w}");
+            if let Some(c) = &c {
+                let _ = c.derived().print_warnings(&mut std::io::stderr());
             }
             let out = match (&resume, out, &case) {
                 (Some(dir), _, _) => dir.clone(),

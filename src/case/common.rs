@@ -436,6 +436,11 @@ impl Derived {
             let lat = e.lattice.map(fmt_num).unwrap_or_default();
             writeln!(out, "{:<44} {:>26} {:>14}", e.name, si, lat)?;
         }
+        self.print_warnings(out)
+    }
+
+    /// The warnings alone, a `warning: …` line each (what `lbdem run` prints first).
+    pub fn print_warnings(&self, out: &mut impl std::io::Write) -> std::io::Result<()> {
         for w in &self.warnings {
             writeln!(out, "warning: {w}")?;
         }
