@@ -22,6 +22,8 @@ for out, what in [("out/default", "the small default, the paper's brine and rate
           f"{s['broken_bonds']} of {s['bond_count']} bonds broken "
           f"({s['broken_bonds_tension']} tension, {s['broken_bonds_shear']} shear; "
           f"{s['preparation_broken_bonds']} more in the preparation); "
-          f"porosity {s['initial_porosity']:.3f} -> {s['final_porosity']:.3f}. "
+          f"porosity {s['initial_porosity']:.3f} -> {s['final_porosity']:.3f}; "
+          f"drawdown over the sample {s['mean_pressure_drop_pa']:.3g} Pa = "
+          f"{s['drawdown_to_strength']:.2g} of the cement's strength. "
           f"Results in {out}/ (docs/output.md).")
 PY

@@ -12,10 +12,9 @@ Eleven runs of the tiny sample (the example is in all three series), 8 minutes i
 measured against the cement.
 """
 
+import json
 import os
 import sys
-
-import numpy as np
 
 import lbdem
 from lbdem import plot
@@ -39,16 +38,17 @@ def run(rate=RATE, strength=STRENGTH, stress=STRESS):
         assert line in text, line  # the example's values, as RATE, STRENGTH, STRESS
         text = text.replace(line, new)
     folder = os.path.join(out, f"q{rate}_s{strength}_c{stress}")
-    if os.path.exists(os.path.join(folder, "summary.json")):
+    summary = os.path.join(folder, "summary.json")
+    # A run of an earlier lbdem, without the drawdown in its summary, is run again.
+    if os.path.exists(summary) and "drawdown_to_strength" in json.load(open(summary)):
         res = lbdem.Results(folder)
     else:
         res = lbdem.run(lbdem.Case.from_str(text), out=folder, threads=2, force=True)
     s = res.summary
-    dp = res.timeseries(as_frame=False)["pressure_drop_pa"][1:]
     print(f"Q = {rate:.3g} m³/s, σ_max = {strength:.3g} Pa, σ_c = {stress:.3g} Pa: "
           f"{s['produced_count']} grains ({s['produced_mass_kg']:.3e} kg), "
           f"{s['broken_bonds']} bonds broken ({s['broken_bonds_tension']} in tension), "
-          f"drawdown {np.mean(dp):.3g} Pa = {np.mean(dp) / strength:.2f} σ_max")
+          f"drawdown {s['mean_pressure_drop_pa']:.3g} Pa = {s['drawdown_to_strength']:.2f} σ_max")
     return res
 
 

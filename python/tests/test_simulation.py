@@ -222,6 +222,12 @@ def test_sand_production_runs_steps_and_plots(tmp_path):
     assert ts["produced_mass_kg"][-1] == res.summary["produced_mass_kg"]
     # The grains the coupling let go of over the hole (outlet.fast_grains), as counted.
     assert ts["released_count"][-1] == res.summary["released_count"]
+    # The run's drawdown: the mean pressure drop of the rows after t = 0, and against
+    # the cement.
+    dp = ts["pressure_drop_pa"][ts["time_s"] > 0]
+    assert res.summary["mean_pressure_drop_pa"] == pytest.approx(dp.mean(), rel=1e-12)
+    assert res.summary["drawdown_to_strength"] == pytest.approx(
+        dp.mean() / res.summary["tensile_strength_pa"], rel=1e-12)
     assert set(res.produced()) >= {"id", "time_s", "mass_kg", "radius_m", "position", "velocity"}
     # The broken-bond logs of the injection and of the preparation, as the summary counts.
     assert len(res.breaks()["i"]) == res.summary["broken_bonds"]

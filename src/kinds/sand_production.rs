@@ -2000,6 +2000,17 @@ struct Track {
     sample_mass0: Option<f64>,
     /// Ids of the grains the coupling let go of over the hole, sorted.
     released: Vec<u64>,
+    /// The pressure drop over the sample summed over the rows after t = 0 (Pa), and
+    /// their number: the run's mean drawdown (`mean_pressure_drop_pa`).
+    drawdown: (f64, u64),
+}
+
+impl Track {
+    /// The mean pressure drop over the sample of the rows after t = 0 (Pa).
+    fn mean_drawdown(&self) -> Option<f64> {
+        let (sum, rows) = self.drawdown;
+        (rows > 0).then(|| sum / rows as f64)
+    }
 }
 
 /// A sand-production run.
@@ -2350,6 +2361,10 @@ impl Model for SandModel {
             _ => 0.0,
         };
         tr.history.push((t, mass));
+        if t > 0.0 && dp.is_finite() {
+            tr.drawdown.0 += dp;
+            tr.drawdown.1 += 1;
+        }
         let mean_outflow = if t > tr.outflow_row.1 {
             (tr.outflow - tr.outflow_row.0) / (t - tr.outflow_row.1)
         } else {
@@ -2664,6 +2679,14 @@ impl Model for SandModel {
         m.insert(
             "tensile_strength_pa".into(),
             json!(self.setup.bonds.tensile_strength),
+        );
+        // The drawdown against the cement, what decides whether the flow breaks the
+        // sample (docs/sand_production.md, "What decides").
+        let drawdown = tr.mean_drawdown();
+        m.insert("mean_pressure_drop_pa".into(), json!(drawdown));
+        m.insert(
+            "drawdown_to_strength".into(),
+            json!(drawdown.map(|dp| dp / self.setup.bonds.tensile_strength)),
         );
         m.insert("bond_model".into(), json!(self.setup.bonds.model));
         m.insert(

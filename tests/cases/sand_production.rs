@@ -331,11 +331,18 @@ fn at_a_drawdown_near_the_cements_strength_more_rate_gives_more_sand_and_more_ce
             .unwrap()
             .read_raw::<f64>()
             .unwrap();
-        // The drawdown once the flow is on: the mean of the rows after the first.
+        // The drawdown once the flow is on: the mean of the rows after the first, as
+        // the summary gives it.
         let drawdown = dp[1..].iter().sum::<f64>() / (dp.len() - 1) as f64;
         let n = |k: &str| s[k].as_f64().unwrap_or_else(|| panic!("{k}: {:?}", s[k]));
         let (produced, broken) = (n("produced_count"), n("broken_bonds"));
         let ratio = drawdown / strength.parse::<f64>().unwrap();
+        assert!(
+            (n("mean_pressure_drop_pa") - drawdown).abs() <= 1e-9 * drawdown.abs(),
+            "summary {} Pa, series {drawdown} Pa",
+            s["mean_pressure_drop_pa"]
+        );
+        assert!((n("drawdown_to_strength") - ratio).abs() <= 1e-9 * ratio.abs());
         eprintln!(
             "{name}: Q = {rate} m³/s, σ_max = {strength} Pa, σ_c = {stress} Pa: {produced} grains produced, {broken} bonds broken ({} in tension), drawdown {drawdown:.0} Pa = {ratio:.2} σ_max; {} bonds broken and {} grains lost in the preparation",
             s["broken_bonds_tension"], s["preparation_broken_bonds"], s["preparation_lost_grains"]
