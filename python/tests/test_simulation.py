@@ -229,6 +229,11 @@ def test_sand_production_runs_steps_and_plots(tmp_path):
     assert res.summary["drawdown_to_strength"] == pytest.approx(
         dp.mean() / res.summary["tensile_strength_pa"], rel=1e-12)
     assert set(res.produced()) >= {"id", "time_s", "mass_kg", "radius_m", "position", "velocity"}
+    # The logs are on the injection's clock, the time series'.
+    end = res.summary["simulated_time_s"] * (1 + 1e-9)
+    for log in (res.produced(), res.breaks()):
+        assert np.all((log["time_s"] > 0) & (log["time_s"] <= end))
+    assert np.all(sim.produced["time_s"] <= sim.time * (1 + 1e-9))
     # The broken-bond logs of the injection and of the preparation, as the summary counts.
     assert len(res.breaks()["i"]) == res.summary["broken_bonds"]
     prep = res.preparation_breaks()

@@ -1902,6 +1902,10 @@ impl SandProductionCase {
         let lost = sys.removed.len();
         sys.removed.clear();
         let breaks = std::mem::take(&mut sys.breaks);
+        // The injection's logs (`/removed`, `/breaks`) are on its clock, the time
+        // series': the DEM's starts again at 0 with the fluid (the preparation's
+        // breaks keep the preparation's DEM times).
+        sys.time = 0.0;
         let preparation_breaks = breaks.len();
         if s.opens == HoleOpens::Bonded && sys.walls[OUTLET].hole.is_none() {
             // A resumed run skips the stages: its state comes from the checkpoint.

@@ -267,6 +267,24 @@ fn a_tiny_run_keeps_its_mass_and_loses_grains_only_through_the_hole() {
     let m = read("timeseries/produced_mass_kg");
     assert!(m.windows(2).all(|w| w[1] >= w[0]));
     assert_eq!(*m.last().unwrap(), produced);
+    // The logs are on the injection's clock, the time series': each grain and bond of
+    // the injection within it, and the produced count of every row that of the log's
+    // grains produced by then (a grain leaves within a DEM sub-step of a lattice
+    // step's end: the clocks agree to round-off).
+    let end = f("simulated_time_s");
+    let (gone_t, broke_t) = (read("removed/time_s"), read("breaks/time_s"));
+    for (log, times) in [("removed", &gone_t), ("breaks", &broke_t)] {
+        assert!(
+            times.iter().all(|&x| x > 0.0 && x <= end * (1.0 + 1e-9)),
+            "{log}: times {:?} outside the injection's (0, {end}] s",
+            times
+        );
+    }
+    let count = read("timeseries/produced_count");
+    for (row, &tr) in t.iter().enumerate() {
+        let by_then = gone_t.iter().filter(|&&x| x <= tr * (1.0 + 1e-9)).count();
+        assert_eq!(count[row] as usize, by_then, "row at t = {tr} s");
+    }
 }
 
 /// Bonds ten times as stiff as the default (E_b = 10 GPa): their critical step, 1.1e-7 s,
