@@ -2007,9 +2007,35 @@ struct Track {
     /// The pressure drop over the sample summed over the rows after t = 0 (Pa), and
     /// their number: the run's mean drawdown (`mean_pressure_drop_pa`).
     drawdown: (f64, u64),
+    /// When the flow had developed: the row k₀ was taken at (s).
+    developed_at: Option<f64>,
 }
 
 impl Track {
+    /// The steady-state test at the row of time `t` with `mass` produced so far (pushed
+    /// onto `history`): steady when the produced rate over the last `window`, which
+    /// starts once the flow has developed, stayed below `threshold` (kg/s). A later
+    /// window above it ends the steady state, so `steady_at` is the start of the run's
+    /// last steady stretch, the one it ended in. (Until 2026-12-25 the first window
+    /// below the threshold was kept: the drawdown example was steady at 0.0012 s, its
+    /// first window, with every grain of its 0.006 s produced after it.)
+    fn update_steady(&mut self, t: f64, mass: f64, window: f64, threshold: f64) {
+        let Some(developed) = self.developed_at else {
+            return;
+        };
+        if t - window < developed {
+            return;
+        }
+        let Some(&(t0, m0)) = self.history.iter().rev().find(|(ti, _)| *ti <= t - window) else {
+            return;
+        };
+        if (mass - m0) / (t - t0) < threshold {
+            self.steady_at.get_or_insert(t);
+        } else {
+            self.steady_at = None;
+        }
+    }
+
     /// The mean pressure drop over the sample of the rows after t = 0 (Pa).
     fn mean_drawdown(&self) -> Option<f64> {
         let (sum, rows) = self.drawdown;
@@ -2387,18 +2413,11 @@ impl Model for SandModel {
         };
         if tr.k0.is_none() && developed && k.is_finite() {
             tr.k0 = Some(k);
+            tr.developed_at = Some(t);
         }
-        // Steady: over the last window, the produced rate stayed below the threshold.
         let window = run.steady_window.unwrap_or(0.2 * run.duration);
         let threshold = run.steady_rate.unwrap_or(1e-3 * tr.sample_mass);
-        if tr.steady_at.is_none() && t >= window {
-            let start = tr.history.iter().rev().find(|(ti, _)| *ti <= t - window);
-            if let Some(&(t0, m0)) = start
-                && (mass - m0) / (t - t0) < threshold
-            {
-                tr.steady_at = Some(t);
-            }
-        }
+        tr.update_steady(t, mass, window, threshold);
         let dem = &self.sys.dem;
         let fragments = dem::Fragments::of(&dem.particles, &dem.bonds);
         let sample_mass = fragments.masses.first().copied().unwrap_or(0.0);
@@ -2833,9 +2852,49 @@ fn prepared_from_json(text: &str) -> Result<Map<String, Value>, RunError> {
 
 #[cfg(test)]
 mod tests {
-    use super::{mach_hint, outlet_exit, prepared_from_json, prepared_to_json, too_fast_hint};
+    use super::{
+        Track, mach_hint, outlet_exit, prepared_from_json, prepared_to_json, too_fast_hint,
+    };
     use dem::math::Vec3;
     use serde_json::{Map, json};
+
+    /// The steady state is judged once the flow has developed, and a window with
+    /// production after it ends it: reported is the stretch the run ended in.
+    #[test]
+    fn the_steady_state_waits_for_the_flow_and_ends_when_sand_comes_again() {
+        // Rows every 1 ms, a window of 2 ms, a threshold of 1 g/s; grains of 10 g at
+        // 5 and 6 ms; the flow developed at 1 ms.
+        let mut tr = Track::default();
+        let mut steady = Vec::new();
+        for row in 0..=12 {
+            let t = 1e-3 * row as f64;
+            let mass = 0.01 * ((row >= 5) as u32 + (row >= 6) as u32) as f64;
+            tr.history.push((t, mass));
+            if row == 1 {
+                tr.developed_at = Some(t);
+            }
+            tr.update_steady(t, mass, 2e-3, 1e-3);
+            steady.push(tr.steady_at);
+        }
+        // Nothing before the flow developed plus a window (3 ms); then steady from 3 ms,
+        // ended by the grain at 5 ms, steady again from 8 ms (the last grain's 6 ms plus
+        // the window), and so to the end.
+        assert_eq!(steady[..3], [None, None, None]);
+        assert_eq!(steady[3], Some(3e-3));
+        assert_eq!(steady[4], Some(3e-3));
+        assert_eq!(steady[5..8], [None, None, None]);
+        for s in &steady[8..] {
+            assert_eq!(*s, Some(8e-3));
+        }
+        // No developed flow, no steady state.
+        let mut still = Track::default();
+        for row in 0..=12 {
+            let t = 1e-3 * row as f64;
+            still.history.push((t, 0.0));
+            still.update_steady(t, 0.0, 2e-3, 1e-3);
+        }
+        assert_eq!(still.steady_at, None);
+    }
 
     #[test]
     fn a_grain_that_outran_the_coupling_over_the_hole_is_told_as_ejected() {

@@ -285,6 +285,16 @@ fn a_tiny_run_keeps_its_mass_and_loses_grains_only_through_the_hole() {
         let by_then = gone_t.iter().filter(|&&x| x <= tr * (1.0 + 1e-9)).count();
         assert_eq!(count[row] as usize, by_then, "row at t = {tr} s");
     }
+    // A steady state, if the run ends in one, began a whole window (a fifth of the
+    // duration) after the last grain was produced: one grain in a window is far above
+    // the threshold (10⁻³ of the sample's mass per second).
+    if let Some(steady) = s["steady_state_time_s"].as_f64() {
+        let last = gone_t.iter().copied().fold(0.0, f64::max);
+        assert!(
+            steady >= last + 0.2 * end * (1.0 - 1e-9),
+            "steady from {steady} s, a grain produced at {last} s"
+        );
+    }
 }
 
 /// Bonds ten times as stiff as the default (E_b = 10 GPa): their critical step, 1.1e-7 s,
