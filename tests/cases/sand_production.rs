@@ -297,6 +297,42 @@ fn a_tiny_run_keeps_its_mass_and_loses_grains_only_through_the_hole() {
     }
 }
 
+/// `run.stop_at_steady` ends a run at its steady state, which is judged from a window
+/// that starts once the flow has developed: the drawdown example at a twentieth of its
+/// rate, where nothing is produced, stops at the first such window, not at the first
+/// window of the run (before 2026-12-25 it would have stopped at 0.004 s, one window
+/// after the fluid came on, when the flow had not reached the outlet).
+#[test]
+fn stop_at_steady_ends_a_quiet_run_at_its_steady_state_once_the_flow_has_developed() {
+    let _io = crate::io_lock();
+    let text = drawdown(&[
+        ("rate = 2.5e-6", "rate = 1.25e-7"),
+        (
+            "duration = 0.05",
+            "steady_window = 0.004\nstop_at_steady = true\nduration = 0.02",
+        ),
+    ]);
+    let dir = tempfile::tempdir().unwrap();
+    let s = crate::run_in(
+        &Case::parse(&text, None).unwrap(),
+        &dir.path().join("out"),
+        2,
+    );
+    let f = |k: &str| s[k].as_f64().unwrap_or_else(|| panic!("{k}: {:?}", s[k]));
+    assert_eq!(s["steady_state"], true, "{s:#?}");
+    assert_eq!(s["interrupted"], false);
+    let (steady, end) = (f("steady_state_time_s"), f("simulated_time_s"));
+    assert_eq!(f("produced_count"), 0.0);
+    // It stopped where the steady state began, before the duration…
+    assert!(
+        (end - steady).abs() <= 1e-9 * end,
+        "ended at {end} s, steady from {steady} s"
+    );
+    assert!(end < 0.02 * (1.0 - 1e-6), "ran its whole duration");
+    // … and later than one window after the fluid came on: the flow took time to develop.
+    assert!(steady > 0.004 * (1.0 + 1e-6), "steady from {steady} s");
+}
+
 /// Bonds ten times as stiff as the default (E_b = 10 GPa): their critical step, 1.1e-7 s,
 /// is below the compaction's 0.2 of the Rayleigh step (2.5e-7 s), so the bonded sample
 /// settles at the bonds' step and the injection takes its sub-steps from them (before,
