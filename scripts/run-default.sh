@@ -17,8 +17,10 @@ import json
 for out, what in [("out/default", "the small default, the paper's brine and rates"),
                   ("out/drawdown", "at a drawdown near the cement's strength")]:
     s = json.load(open(f"{out}/summary.json"))
+    onset = s["first_produced_time_s"]
     print(f"\n{what}: sand produced in {s['simulated_time_s']:.3f} s of injection: "
-          f"{s['produced_mass_kg']:.3e} kg ({s['produced_count']} grains); "
+          f"{s['produced_mass_kg']:.3e} kg ({s['produced_count']} grains"
+          + (f", the first at {onset:.4f} s" if onset is not None else "") + "); "
           f"{s['broken_bonds']} of {s['bond_count']} bonds broken "
           f"({s['broken_bonds_tension']} tension, {s['broken_bonds_shear']} shear; "
           f"{s['preparation_broken_bonds']} more in the preparation); "

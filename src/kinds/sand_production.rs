@@ -2630,6 +2630,16 @@ impl Model for SandModel {
         let mut m = self.prepared.clone();
         m.insert("produced_mass_kg".into(), json!(mass));
         m.insert("produced_count".into(), json!(count));
+        // The onset of sanding and of the cement's failure in the injection, on its
+        // clock (the logs are in time order).
+        m.insert(
+            "first_produced_time_s".into(),
+            json!(sys.dem.removed.first().map(|r| r.time)),
+        );
+        m.insert(
+            "first_break_time_s".into(),
+            json!(sys.dem.breaks.first().map(|b| b.time)),
+        );
         m.insert("initial_particle_mass_kg".into(), json!(self.initial_mass));
         m.insert("remaining_particle_mass_kg".into(), json!(remaining));
         m.insert("particle_count".into(), json!(sys.dem.particles.len()));

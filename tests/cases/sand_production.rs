@@ -280,6 +280,12 @@ fn a_tiny_run_keeps_its_mass_and_loses_grains_only_through_the_hole() {
             times
         );
     }
+    // The onsets: the first produced grain and the first broken bond of the logs.
+    assert_eq!(f("first_produced_time_s"), gone_t[0]);
+    match broke_t.first() {
+        Some(&first) => assert_eq!(f("first_break_time_s"), first),
+        None => assert!(s["first_break_time_s"].is_null()),
+    }
     let count = read("timeseries/produced_count");
     for (row, &tr) in t.iter().enumerate() {
         let by_then = gone_t.iter().filter(|&&x| x <= tr * (1.0 + 1e-9)).count();
