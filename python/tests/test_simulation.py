@@ -234,6 +234,9 @@ def test_sand_production_runs_steps_and_plots(tmp_path):
     for log in (res.produced(), res.breaks()):
         assert np.all((log["time_s"] > 0) & (log["time_s"] <= end))
     assert np.all(sim.produced["time_s"] <= sim.time * (1 + 1e-9))
+    # The onsets of sanding and of bond failure are the logs' first entries.
+    for key, log in (("first_produced_time_s", res.produced()), ("first_break_time_s", res.breaks())):
+        assert res.summary[key] == (log["time_s"][0] if len(log["time_s"]) else None), key
     # The broken-bond logs of the injection and of the preparation, as the summary counts.
     assert len(res.breaks()["i"]) == res.summary["broken_bonds"]
     prep = res.preparation_breaks()
