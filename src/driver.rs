@@ -29,8 +29,12 @@ pub struct RunOptions {
     pub threads: Option<usize>,
     /// Overwrite an existing output directory.
     pub force: bool,
-    /// Show a progress bar (only ever on a terminal).
+    /// Show a progress bar on a terminal, or a progress line every `progress_every`
+    /// when stderr is not one (a batch job's log).
     pub progress: bool,
+    /// Wall time between two progress lines off a terminal ([`PROGRESS_LOG_INTERVAL`]
+    /// by default; zero: a line at every time-series row).
+    pub progress_every: std::time::Duration,
     /// Set to `true` (e.g. from a Ctrl-C handler) to stop the run at the next step;
     /// the results so far are written and `summary.json` says `"interrupted": true`.
     pub stop: Arc<AtomicBool>,
@@ -66,6 +70,7 @@ impl RunOptions {
             threads: None,
             force: false,
             progress: true,
+            progress_every: PROGRESS_LOG_INTERVAL,
             stop: Arc::default(),
             watch: None,
             stop_at_step: None,
@@ -221,7 +226,7 @@ fn execute(
         .as_ref()
         .map_or_else(rayon::current_num_threads, |p| p.current_num_threads());
     let started = Instant::now();
-    let progress = Progress::new(0, opts.progress, opts.watch.clone());
+    let progress = Progress::new(0, opts.progress, opts.progress_every, opts.watch.clone());
     let mut model = case.kind.build(&Build {
         pool: pool.as_ref(),
         stop: &opts.stop,
@@ -810,17 +815,73 @@ pub(crate) fn lattice_solver(
     })
 }
 
-/// A progress bar on stderr: steps, rate and ETA; hidden when not on a terminal.
+/// Wall time between two progress lines when stderr is not a terminal (a batch job's
+/// log, `nohup`): the bar's figures as one line.
+pub const PROGRESS_LOG_INTERVAL: std::time::Duration = std::time::Duration::from_secs(30);
+
+/// A progress bar on stderr: steps, rate and ETA. When stderr is not a terminal, the
+/// same as a line every [`PROGRESS_LOG_INTERVAL`] instead.
 pub struct Progress {
     bar: ProgressBar,
     watch: Option<Arc<RunProgress>>,
+    /// The line mode's clock: the phase's start and length, and the last line's time.
+    log: Option<std::sync::Mutex<LogLines>>,
+}
+
+struct LogLines {
+    start: Instant,
+    phase: Instant,
+    len: u64,
+    last: Instant,
+    every: std::time::Duration,
+}
+
+/// `seconds` as `h:mm:ss`.
+fn clock(seconds: f64) -> String {
+    let s = seconds.max(0.0).round() as u64;
+    format!("{}:{:02}:{:02}", s / 3600, s / 60 % 60, s % 60)
+}
+
+/// One progress line: elapsed, steps of the phase, rate, ETA and the run's message.
+fn progress_line(elapsed: f64, phase: f64, step: u64, len: u64, msg: &str) -> String {
+    let rate = step as f64 / phase.max(1e-9);
+    let eta = if step > 0 && len >= step {
+        clock((len - step) as f64 / rate)
+    } else {
+        "?".to_string()
+    };
+    let pct = if len > 0 {
+        100.0 * step as f64 / len as f64
+    } else {
+        0.0
+    };
+    format!(
+        "[{}] {step}/{len} steps ({pct:.1}%), {rate:.1} steps/s, ETA {eta} {msg}",
+        clock(elapsed)
+    )
 }
 
 impl Progress {
-    /// A bar over `len` steps, drawn when `enabled` and on a terminal; reported to
-    /// `watch` always.
-    pub fn new(len: u64, enabled: bool, watch: Option<Arc<RunProgress>>) -> Self {
-        let bar = if enabled && std::io::stderr().is_terminal() {
+    /// A bar over `len` steps, drawn when `enabled` and on a terminal, or written as a
+    /// line every `every` when `enabled` and not; reported to `watch` always.
+    pub fn new(
+        len: u64,
+        enabled: bool,
+        every: std::time::Duration,
+        watch: Option<Arc<RunProgress>>,
+    ) -> Self {
+        let terminal = std::io::stderr().is_terminal();
+        let log = (enabled && !terminal).then(|| {
+            let now = Instant::now();
+            std::sync::Mutex::new(LogLines {
+                start: now,
+                phase: now,
+                len,
+                last: now,
+                every,
+            })
+        });
+        let bar = if enabled && terminal {
             let b = ProgressBar::with_draw_target(Some(len), ProgressDrawTarget::stderr());
             b.set_style(
                 ProgressStyle::with_template(
@@ -833,14 +894,14 @@ impl Progress {
         } else {
             ProgressBar::hidden()
         };
-        let p = Self { bar, watch };
+        let p = Self { bar, watch, log };
         p.set_length(len);
         p
     }
 
     /// A bar that shows nothing and reports nowhere.
     pub fn hidden() -> Self {
-        Self::new(0, false, None)
+        Self::new(0, false, PROGRESS_LOG_INTERVAL, None)
     }
 
     /// Starts a phase of `len` steps.
@@ -853,12 +914,31 @@ impl Progress {
         }
         self.bar.set_length(len);
         self.bar.set_position(0);
+        if let Some(l) = &self.log {
+            let mut l = l.lock().unwrap_or_else(|e| e.into_inner());
+            l.phase = Instant::now();
+            l.len = len;
+        }
     }
 
     /// `step` steps done, with a message.
     pub fn update(&self, step: u64, msg: String) {
         if let Some(w) = &self.watch {
             w.position.store(step, Ordering::Relaxed);
+        }
+        if let Some(l) = &self.log {
+            let mut l = l.lock().unwrap_or_else(|e| e.into_inner());
+            if l.last.elapsed() >= l.every {
+                l.last = Instant::now();
+                let line = progress_line(
+                    l.start.elapsed().as_secs_f64(),
+                    l.phase.elapsed().as_secs_f64(),
+                    step,
+                    l.len,
+                    &msg,
+                );
+                eprintln!("{line}");
+            }
         }
         self.bar.set_position(step);
         self.bar.set_message(msg);

@@ -44,6 +44,10 @@ enum Command {
         /// Print the summary as JSON on stdout when done.
         #[arg(long)]
         json: bool,
+        /// When stderr is not a terminal (a batch job, nohup), write a progress line
+        /// to it every SECONDS of wall time (0: at every time-series row).
+        #[arg(long, value_name = "SECONDS", default_value_t = 30.0)]
+        progress_every: f64,
     },
     /// Validate a case file and print every derived parameter, in SI and lattice units.
     Check {
@@ -115,6 +119,7 @@ fn main() -> ExitCode {
             jobs,
             force,
             json,
+            progress_every,
         } => {
             let c = match case.as_deref().map(Case::load).transpose() {
                 Ok(c) => c,
@@ -122,6 +127,10 @@ fn main() -> ExitCode {
             };
             if threads == Some(0) {
                 eprintln!("error: --threads must be ≥ 1");
+                return ExitCode::FAILURE;
+            }
+            if !(progress_every >= 0.0 && progress_every.is_finite()) {
+                eprintln!("error: --progress-every must be a number of seconds ≥ 0");
                 return ExitCode::FAILURE;
             }
             if jobs == 0 {
@@ -151,6 +160,7 @@ fn main() -> ExitCode {
                 threads,
                 force,
                 jobs,
+                progress_every: std::time::Duration::from_secs_f64(progress_every),
                 ..RunOptions::new(out)
             };
             let stop = opts.stop.clone();

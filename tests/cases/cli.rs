@@ -85,6 +85,47 @@ fn run_writes_results_and_a_bad_case_fails_cleanly() {
     assert!(String::from_utf8(again.stderr).unwrap().contains("--force"));
 }
 
+/// Off a terminal (a batch job's log) a run writes its progress as lines on stderr:
+/// elapsed time, steps of the phase, rate, ETA and the run's message; every 30 s by
+/// default, at every row with `--progress-every 0`; a bad interval is refused.
+#[test]
+fn a_run_off_a_terminal_logs_its_progress_as_lines() {
+    let _io = crate::io_lock();
+    let dir = tempfile::tempdir().unwrap();
+    let case = dir.path().join("c.toml");
+    std::fs::write(&case, "kind = \"channel\"\n[lattice]\ndx = 1e-4\n[channel]\nwidth = 1.6e-3\nacceleration = 1e-4\n[run]\nmax_steps = 300\ncheck_interval = 100\n").unwrap();
+    let run = |every: &str| {
+        lbdem()
+            .arg("run")
+            .arg(&case)
+            .arg("--out")
+            .arg(dir.path().join(format!("o{every}")))
+            .args(["--threads", "1", "--progress-every", every])
+            .output()
+            .unwrap()
+    };
+    let out = run("0");
+    assert!(out.status.success());
+    let err = String::from_utf8(out.stderr).unwrap();
+    let lines: Vec<&str> = err.lines().filter(|l| l.contains("steps/s, ETA")).collect();
+    assert!(lines.len() >= 3, "{err}");
+    assert!(
+        lines.last().unwrap().contains("300/300 steps (100.0%)"),
+        "{err}"
+    );
+    // The default waits 30 s between lines: none in a run of a fraction of a second.
+    let quiet = run("30");
+    assert!(quiet.status.success());
+    assert!(!String::from_utf8(quiet.stderr).unwrap().contains("ETA"));
+    let bad = run("nan");
+    assert!(!bad.status.success());
+    assert!(
+        String::from_utf8(bad.stderr)
+            .unwrap()
+            .contains("--progress-every")
+    );
+}
+
 /// SIGTERM (what a scheduler sends at a job's time limit) stops a run like Ctrl-C: the
 /// results so far are written and `summary.json` says it was interrupted.
 #[test]
