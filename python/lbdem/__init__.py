@@ -147,7 +147,8 @@ def run(
     """Runs `case` into the folder `out` (refused if it exists, unless `force`) with
     the GIL released, and returns its :class:`Results`. With `progress`, a progress
     bar is drawn on a terminal (by the Rust core, on stderr) or in a Jupyter notebook
-    (tqdm's notebook bar when tqdm is installed, else a text line). Ctrl-C stops the
+    (tqdm's notebook bar when tqdm is installed, else a text line); with stderr
+    piped (a batch job), a progress line on it every 30 s. Ctrl-C stops the
     run cleanly, with the results so far and a checkpoint written, and raises
     ``KeyboardInterrupt``.
 
