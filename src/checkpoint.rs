@@ -27,7 +27,7 @@ pub const CHECKPOINT_FILE: &str = "checkpoint.lbdem";
 /// Version of the file's layout; a reader refuses another. 2 since the sand kind's
 /// records hold the grains the coupling let go of over the hole (2026-12-24); 3 since
 /// the DEM's parameters hold the bond model (`bonds.model`, 2026-12-25); 4 since the
-/// sand kind's records hold the drawdown summed over the rows and the time the flow
+/// sand kind's records hold the drawdown summed over the rows and k₀ with the time the flow
 /// developed (2026-12-25).
 pub const FORMAT: u32 = 4;
 const MAGIC: &[u8; 8] = b"LBDEMCKP";

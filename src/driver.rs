@@ -824,14 +824,14 @@ pub const PROGRESS_LOG_INTERVAL: std::time::Duration = std::time::Duration::from
 pub struct Progress {
     bar: ProgressBar,
     watch: Option<Arc<RunProgress>>,
-    /// The line mode's clock: the phase's start and length, and the last line's time.
+    /// The line mode's clock: the run's and the phase's start, and the last line's
+    /// time (the phase's length is the bar's, hidden then).
     log: Option<std::sync::Mutex<LogLines>>,
 }
 
 struct LogLines {
     start: Instant,
     phase: Instant,
-    len: u64,
     last: Instant,
     every: std::time::Duration,
 }
@@ -876,7 +876,6 @@ impl Progress {
             std::sync::Mutex::new(LogLines {
                 start: now,
                 phase: now,
-                len,
                 last: now,
                 every,
             })
@@ -917,7 +916,6 @@ impl Progress {
         if let Some(l) = &self.log {
             let mut l = l.lock().unwrap_or_else(|e| e.into_inner());
             l.phase = Instant::now();
-            l.len = len;
         }
     }
 
@@ -934,7 +932,7 @@ impl Progress {
                     l.start.elapsed().as_secs_f64(),
                     l.phase.elapsed().as_secs_f64(),
                     step,
-                    l.len,
+                    self.bar.length().unwrap_or(0),
                     &msg,
                 );
                 eprintln!("{line}");

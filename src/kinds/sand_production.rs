@@ -1984,8 +1984,9 @@ struct Track {
     rate: f64,
     /// Steady-state time (s).
     steady_at: Option<f64>,
-    /// Permeability k₀ (m²) and the last k.
-    k0: Option<f64>,
+    /// Permeability k₀ (m²) with the time of its row (s), when the flow had developed
+    /// (the steady-state test starts from it), and the last k.
+    k0: Option<(f64, f64)>,
     k: f64,
     porosity0: Option<f64>,
     porosity: f64,
@@ -2007,8 +2008,6 @@ struct Track {
     /// The pressure drop over the sample summed over the rows after t = 0 (Pa), and
     /// their number: the run's mean drawdown (`mean_pressure_drop_pa`).
     drawdown: (f64, u64),
-    /// When the flow had developed: the row k₀ was taken at (s).
-    developed_at: Option<f64>,
 }
 
 impl Track {
@@ -2020,7 +2019,7 @@ impl Track {
     /// below the threshold was kept: the drawdown example was steady at 0.0012 s, its
     /// first window, with every grain of its 0.006 s produced after it.)
     fn update_steady(&mut self, t: f64, mass: f64, window: f64, threshold: f64) {
-        let Some(developed) = self.developed_at else {
+        let Some((developed, _)) = self.k0 else {
             return;
         };
         if t - window < developed {
@@ -2412,8 +2411,7 @@ impl Model for SandModel {
             None => (flux_out - inflow).abs() <= 0.1 * inflow,
         };
         if tr.k0.is_none() && developed && k.is_finite() {
-            tr.k0 = Some(k);
-            tr.developed_at = Some(t);
+            tr.k0 = Some((t, k));
         }
         let window = run.steady_window.unwrap_or(0.2 * run.duration);
         let threshold = run.steady_rate.unwrap_or(1e-3 * tr.sample_mass);
@@ -2436,7 +2434,7 @@ impl Model for SandModel {
         let n = sums.nodes.max(1) as f64;
         let mean_u = self.setup.units.velocity_to_si(sums.velocity[0] / n);
         let k_ratio = match tr.k0 {
-            Some(k0) if k.is_finite() => k / k0,
+            Some((_, k0)) if k.is_finite() => k / k0,
             _ => f64::NAN,
         };
         let row = vec![
@@ -2657,14 +2655,17 @@ impl Model for SandModel {
             "intact_bonds".into(),
             json!(sys.dem.bonds.iter().filter(|b| b.intact).count()),
         );
-        m.insert("initial_permeability_m2".into(), json!(tr.k0));
+        m.insert(
+            "initial_permeability_m2".into(),
+            json!(tr.k0.map(|(_, k0)| k0)),
+        );
         m.insert(
             "final_permeability_m2".into(),
             json!(tr.k.is_finite().then_some(tr.k)),
         );
         m.insert(
             "permeability_ratio".into(),
-            json!(tr.k0.filter(|_| tr.k.is_finite()).map(|k0| tr.k / k0)),
+            json!(tr.k0.filter(|_| tr.k.is_finite()).map(|(_, k0)| tr.k / k0)),
         );
         let fragments = dem::Fragments::of(&sys.dem.particles, &sys.dem.bonds);
         let sample_mass = fragments.masses.first().copied().unwrap_or(0.0);
@@ -2873,7 +2874,7 @@ mod tests {
     #[test]
     fn the_steady_state_waits_for_the_flow_and_ends_when_sand_comes_again() {
         // Rows every 1 ms, a window of 2 ms, a threshold of 1 g/s; grains of 10 g at
-        // 5 and 6 ms; the flow developed at 1 ms.
+        // 5 and 6 ms; the flow developed at 1 ms (k₀ taken there).
         let mut tr = Track::default();
         let mut steady = Vec::new();
         for row in 0..=12 {
@@ -2881,7 +2882,7 @@ mod tests {
             let mass = 0.01 * ((row >= 5) as u32 + (row >= 6) as u32) as f64;
             tr.history.push((t, mass));
             if row == 1 {
-                tr.developed_at = Some(t);
+                tr.k0 = Some((t, 1e-9));
             }
             tr.update_steady(t, mass, 2e-3, 1e-3);
             steady.push(tr.steady_at);
